@@ -1,0 +1,134 @@
+"""The typed catalogue of sensor queries and motion primitives.
+
+The checker reads this table to type calls in guards, actions and motions; the runtime
+implements every entry (``runtime.primitives``) and a test proves the two agree. Nothing here
+imports the simulator, so ``fsmlang check`` runs without pymunk.
+
+A primitive is written ``name`` when it takes no argument (``time_in_state``, ``diffuse``) and
+``name(arg, key: arg)`` otherwise; optional arguments are given by keyword. Argument types:
+
+* a type name from ``fsmlang.types`` (``length``, ``number``, ``target`` ...);
+* ``pred`` — a boolean expression over a *received message*: inside it a message field's name is
+  the sender's value of that field;
+* ``field`` — the name of a message field (its value is read from the chosen received message);
+* ``quantity`` — any quantity; all ``quantity`` arguments of one call share one dimension, which
+  is also the result's (``min``, ``max``, ``abs``).
+
+Sensor ranges (camera, range-and-bearing) are the runtime's; a ``within`` left out means "as far
+as the sensor sees".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fsmlang import types as t
+
+
+@dataclass(frozen=True)
+class Arg:
+    name: str
+    type: str  # a fsmlang.types type name, or "pred" / "field" / "quantity"
+    optional: bool = False
+
+
+@dataclass(frozen=True)
+class Primitive:
+    name: str
+    kind: str  # "query" (a value) | "motion" (a vector for `move`)
+    args: tuple[Arg, ...]
+    result: str  # a type name, or "quantity" (the dimension of the quantity arguments)
+    doc: str
+
+    @property
+    def arity(self) -> tuple[int, int]:
+        required = sum(not a.optional for a in self.args)
+        return required, len(self.args)
+
+
+def _p(name, kind, args, result, doc):
+    return Primitive(name, kind, tuple(Arg(*a) for a in args), result, doc)
+
+
+WITHIN = ("within", "length", True)
+
+PRIMITIVES: dict[str, Primitive] = {
+    p.name: p
+    for p in [
+        # --- time, identity, chance -----------------------------------------------------------
+        _p("time_in_state", "query", [], "duration", "Time since the robot entered its current state."),
+        _p("ticks_in_state", "query", [], "number", "Control steps since the robot entered its current state."),
+        _p("time", "query", [], "duration", "Simulated time since the start of the run."),
+        _p("id", "query", [], "number", "The robot's identifier (0 .. N-1), as sent in messages."),
+        _p("chance", "query", [("p", "number")], "bool",
+           "True with probability p, drawn each time from the robot's own seeded stream."),
+        _p("uniform", "query", [("low", "number"), ("high", "number")], "number",
+           "A number drawn uniformly in [low, high) from the robot's own seeded stream."),
+        # --- arithmetic helpers ------------------------------------------------------------------
+        _p("min", "query", [("a", "quantity"), ("b", "quantity")], "quantity", "The smaller of a and b."),
+        _p("max", "query", [("a", "quantity"), ("b", "quantity")], "quantity", "The larger of a and b."),
+        _p("abs", "query", [("a", "quantity")], "quantity", "The magnitude of a."),
+        _p("ceil", "query", [("x", "number")], "number", "The least integer >= x."),
+        _p("floor", "query", [("x", "number")], "number", "The greatest integer <= x."),
+        # --- ground, light, proximity ----------------------------------------------------------
+        _p("on_nest", "query", [], "bool", "The ground sensor sees the nest region under the robot."),
+        _p("light", "query", [], "number", "Total light intensity over the light sensor's 24 readings."),
+        _p("obstacle_near", "query", [WITHIN], "bool",
+           "A proximity ray (24 rays, 10 cm) sees an obstacle or robot closer than `within`."),
+        # --- omnidirectional camera (LED blobs and the goal / nest landmarks) --------------------
+        _p("camera.sees", "query", [("target", "target"), WITHIN], "bool",
+           "The camera sees a blob of `target` (colours and/or landmarks) within the distance."),
+        _p("camera.count", "query", [("target", "target"), WITHIN], "number",
+           "How many blobs of `target` the camera sees within the distance."),
+        _p("camera.distance", "query", [("target", "target")], "length",
+           "Distance to the nearest blob of `target`; infinite when none is seen."),
+        _p("camera.bearing", "query", [("target", "target")], "angle",
+           "Bearing of the nearest blob of `target` in the robot's frame (0 ahead, left positive)."),
+        # --- range-and-bearing messages received this tick ---------------------------------------
+        _p("received.any", "query", [("where", "pred")], "bool",
+           "Some message received this tick satisfies the predicate."),
+        _p("received.count", "query", [("where", "pred")], "number",
+           "How many messages received this tick satisfy the predicate."),
+        _p("received.value", "query", [("field", "field"), ("where", "pred", True)], "field",
+           "The field's value in the nearest sender's message that satisfies the predicate (0 if none)."),
+        _p("received.max", "query", [("field", "field"), ("where", "pred", True)], "field",
+           "The largest value of the field among messages satisfying the predicate (0 if none)."),
+        _p("received.distance", "query", [("where", "pred")], "length",
+           "Range to the nearest sender whose message satisfies the predicate; infinite if none."),
+        # --- motion: each gives a vector in the robot's frame; `move` takes a weighted sum --------
+        _p("diffuse", "motion", [], "vector",
+           "ARGoS's diffusion: straight ahead unless the proximity rays see something, then away from it."),
+        _p("toward_light", "motion", [], "vector", "Up the light's potential field: toward the nest."),
+        _p("away_from_light", "motion", [], "vector", "Down the light's potential field: away from the nest."),
+        _p("wander", "motion", [("spread", "angle")], "vector",
+           "A unit vector whose direction random-walks by up to `spread` each tick (per-robot seeded)."),
+        _p("approach", "motion", [("target", "target")], "vector",
+           "Toward the nearest blob of `target`; zero when none is seen."),
+        _p("keep", "motion", [("target", "target"), ("distance", "length")], "vector",
+           "Toward the nearest blob of `target` when farther than `distance`, away when closer; zero at it."),
+        _p("repel", "motion", [("target", "target"), WITHIN], "vector",
+           "Away from every blob of `target` closer than the distance (sum of unit vectors)."),
+        _p("align", "motion", [("a", "target"), ("b", "target")], "vector",
+           "Toward the nearest point of the segment between the nearest `a` and the nearest `b`: "
+           "the heuristic optimisation's alignment between sub-nest and subgoal."),
+        _p("forward", "motion", [], "vector", "Straight ahead (unit vector)."),
+        _p("hold", "motion", [], "vector", "Stay in place (zero vector)."),
+    ]
+}
+
+
+# Parameters the runtime itself reads, by name, when a behaviour declares them: the robot's
+# configuration (ARGoS's wheel-turning and diffusion settings). Defaults are Table I's.
+ROBOT_PARAMETERS: dict[str, tuple[str, float, str]] = {
+    "max_speed": ("speed", 0.10, "wheel speed limit of the wheel-turning mechanism"),
+    "hard_turn_angle": ("angle", 1.5707963267948966, "above it the robot turns on the spot"),
+    "soft_turn_angle": ("angle", 1.2217304763960306, "above it the robot turns while moving"),
+    "no_turn_angle": ("angle", 0.17453292519943295, "below it the robot goes straight"),
+    "go_straight_angle": ("angle", 0.08726646259971647, "diffusion: half-width of the go-straight range"),
+    "diffusion_delta": ("number", 0.1, "diffusion: proximity length below which the way is clear"),
+}
+
+
+def type_of(name: str) -> t.Type:
+    """The fsmlang type named in the catalogue (not the pseudo-types pred/field/quantity)."""
+    return t.TYPE_NAMES.get(name) or {"vector": t.VECTOR}[name]

@@ -1,0 +1,125 @@
+"""Structural checks over a built ``StateGraph``: one function per rule, listed in ``RULES``.
+
+Name and type errors are found while building (``fsmlang.builder``); these rules look at the
+graph as a whole. A new rule is a function here plus one line in ``RULES``.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+from fsmlang import model as m
+from fsmlang.builder import Usage
+from fsmlang.catalogue import ROBOT_PARAMETERS
+from fsmlang.diagnostics import Diagnostic
+from fsmlang.syntax import Span
+
+
+def _span(loc: m.Location) -> Span:
+    return Span(loc.path, loc.line, loc.column, loc.end_line, loc.end_column)
+
+
+def initial_state(graph: m.StateGraph, usage: Usage):
+    initial = [s for s in graph.states if s.initial]
+    if not initial and graph.states:
+        first = graph.states[0]
+        yield Diagnostic("E300", "no state is marked `initial`", _span(first.location),
+                         f"mark where robots start: state {first.name} initial {{ ... }}")
+    for extra in initial[1:]:
+        yield Diagnostic("E301", f"`{extra.name}` is a second initial state (the first is `{initial[0].name}`)",
+                         _span(extra.location), "keep `initial` on one state")
+
+
+def unreachable_states(graph: m.StateGraph, usage: Usage):
+    initial = [s.name for s in graph.states if s.initial]
+    if not initial:
+        return
+    edges = defaultdict(set)
+    for tr in graph.transitions:
+        for src in tr.sources:
+            edges[src].add(tr.target)
+    seen, todo = set(initial), list(initial)
+    while todo:
+        for nxt in edges[todo.pop()]:
+            if nxt not in seen:
+                seen.add(nxt)
+                todo.append(nxt)
+    for st in graph.states:
+        if st.name not in seen:
+            yield Diagnostic("W302", f"state `{st.name}` cannot be reached from `{initial[0]}`",
+                             _span(st.location), "add a transition into it or remove it")
+
+
+def dead_ends(graph: m.StateGraph, usage: Usage):
+    sources = {src for tr in graph.transitions for src in tr.sources}
+    for st in graph.states:
+        if not st.terminal and st.name not in sources:
+            yield Diagnostic("E303", f"no transition leaves `{st.name}`", _span(st.location),
+                             f"add one, or mark it `terminal` if robots are meant to stay: "
+                             f"state {st.name} terminal {{ ... }}")
+        if st.terminal and st.name in sources:
+            first = next(tr for tr in graph.transitions if st.name in tr.sources)
+            yield Diagnostic("E305", f"`{st.name}` is terminal but transition `{first.label}` leaves it",
+                             _span(first.location), "remove `terminal` or the transition")
+
+
+def _always(guard) -> bool:
+    return guard is None or (isinstance(guard, m.Const) and guard.value is True)
+
+
+def shadowed_transitions(graph: m.StateGraph, usage: Usage):
+    unconditional: dict[str, m.Transition] = {}
+    for tr in graph.transitions:
+        for src in tr.sources:
+            if src in unconditional:
+                first = unconditional[src]
+                yield Diagnostic("W304", f"transition `{tr.label}` from `{src}` never fires: `{first.label}` "
+                                         f"(line {first.location.line}) always fires first",
+                                 _span(tr.location), f"give `{first.label}` a `when` guard or move it after `{tr.label}`")
+        for src in tr.sources:
+            if _always(tr.guard):
+                unconditional.setdefault(src, tr)
+
+
+def same_led(graph: m.StateGraph, usage: Usage):
+    shown: dict[str, m.State] = {}
+    for st in graph.states:
+        if isinstance(st.led, m.Const) and st.led.targets:
+            colour = st.led.targets[0]
+            if colour in shown:
+                span = usage.led_spans.get(st.name) or _span(st.location)
+                yield Diagnostic("W602", f"`{st.name}` shows {colour} like `{shown[colour].name}`: "
+                                         "robots cannot tell them apart on camera", span,
+                                 "give each state its own colour")
+            else:
+                shown[colour] = st
+
+
+def unused_names(graph: m.StateGraph, usage: Usage):
+    for p in graph.params:
+        if p.name not in usage.param_reads and p.name not in ROBOT_PARAMETERS:
+            yield Diagnostic("W600", f"parameter `{p.name}` is never used", _span(p.location), "remove it")
+    for v in graph.variables:
+        if v.name not in usage.var_reads:
+            yield Diagnostic("W601", f"variable `{v.name}` is never read", _span(v.location), "remove it")
+
+
+def message_traffic(graph: m.StateGraph, usage: Usage):
+    if graph.message is None:
+        return
+    for f in graph.message.fields:
+        written, read = f.name in usage.field_writes, f.name in usage.field_reads
+        if written and not read:
+            yield Diagnostic("W504", f"`{f.name}` is sent but no robot reads it", _span(f.location),
+                             f"read it with received.any({f.name} ...) or remove it")
+        elif read and not written:
+            yield Diagnostic("W505", f"`{f.name}` is read from messages but never sent", _span(f.location),
+                             f"set it in an action: {f.name} = ...")
+
+
+RULES = (initial_state, unreachable_states, dead_ends, shadowed_transitions, same_led, unused_names,
+         message_traffic)
+
+
+def run_checks(graph: m.StateGraph, usage: Usage) -> list[Diagnostic]:
+    return [d for rule in RULES for d in rule(graph, usage)]

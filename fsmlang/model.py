@@ -1,0 +1,188 @@
+"""The validated state graph: resolved, typed, JSON-serialisable, frozen.
+
+Everything the runtime needs and nothing it must re-derive: parameter defaults in SI units,
+message fields with byte offsets and scales, states with LED colour, motion and hooks,
+transitions in evaluation order with typed guards and actions. Expressions are trees of
+``Const``/``Ref``/``Call``/``Unary``/``Binary``/``Cond`` whose ``type`` is the checked type
+name (see ``fsmlang.types``).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class Node(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class Location(Node):
+    path: str
+    line: int
+    column: int
+    end_line: int
+    end_column: int
+
+
+# ---- expressions ------------------------------------------------------------------------------
+
+
+class Const(Node):
+    kind: Literal["const"] = "const"
+    type: str
+    value: float | bool | None = None  # SI units for quantities
+    targets: tuple[str, ...] = ()  # for colours and camera targets: palette / landmark names
+
+
+class Ref(Node):
+    kind: Literal["ref"] = "ref"
+    type: str
+    scope: Literal["param", "var", "field", "received"]  # received: the sender's field value
+    name: str
+
+
+class Call(Node):
+    kind: Literal["call"] = "call"
+    type: str
+    name: str  # a fsmlang.catalogue primitive
+    args: dict[str, Expr] = {}
+    site: int = 0  # call-site number: randomness streams and per-call state key on it
+
+
+class Unary(Node):
+    kind: Literal["unary"] = "unary"
+    type: str
+    op: Literal["-", "not"]
+    operand: Expr
+
+
+class Binary(Node):
+    kind: Literal["binary"] = "binary"
+    type: str
+    op: Literal["+", "-", "*", "/", "==", "!=", "<", "<=", ">", ">=", "and", "or", "|"]
+    left: Expr
+    right: Expr
+
+
+class Cond(Node):
+    kind: Literal["cond"] = "cond"
+    type: str
+    condition: Expr
+    then: Expr
+    otherwise: Expr
+
+
+Expr = Annotated[Const | Ref | Call | Unary | Binary | Cond, Field(discriminator="kind")]
+
+
+# ---- actions ----------------------------------------------------------------------------------
+
+
+class Assign(Node):
+    kind: Literal["assign"] = "assign"
+    scope: Literal["var", "field"]
+    target: str
+    op: Literal["=", "+=", "-="]
+    value: Expr
+
+
+class If(Node):
+    kind: Literal["if"] = "if"
+    condition: Expr
+    then: tuple[Action, ...] = ()
+    otherwise: tuple[Action, ...] = ()
+
+
+Action = Annotated[Assign | If, Field(discriminator="kind")]
+
+
+# ---- declarations -----------------------------------------------------------------------------
+
+
+class Param(Node):
+    name: str
+    type: str
+    default: float | bool  # SI units
+    written: str  # the default as the author wrote it, e.g. "70cm"
+    doc: str = ""
+    location: Location
+
+
+class Variable(Node):
+    name: str
+    type: str
+    initial: Expr  # constant over params
+    doc: str = ""
+    location: Location
+
+
+class MessageField(Node):
+    name: str
+    encoding: Literal["u8", "u16", "flag", "enum"]
+    offset: int  # first byte
+    size: int  # bytes: 1 or 2 (u16 is big-endian: high byte at `offset`)
+    type: str  # the value's type: number, bool, or the quantity of its unit
+    scale: float = 1.0  # SI value of one count (a u16 in ticks: 0.1 s)
+    members: tuple[str, ...] = ()  # enum member names, valued 0, 1, ...
+    doc: str = ""
+    location: Location
+
+    @property
+    def max_count(self) -> int:
+        return {"u8": 255, "u16": 65535, "flag": 1, "enum": max(len(self.members) - 1, 0)}[self.encoding]
+
+
+class Message(Node):
+    name: str
+    size: int
+    fields: tuple[MessageField, ...]
+    location: Location
+
+
+class State(Node):
+    name: str
+    doc: str = ""
+    led: Expr  # a colour; may be conditional
+    motion: Expr | None = None  # a vector; None = hold still
+    initial: bool = False
+    terminal: bool = False
+    path: bool = False  # part of the formed path (for path metrics)
+    idle: bool = False  # not active: resting robots cost no resources (for resource metrics)
+    on_entry: tuple[Action, ...] = ()
+    on_exit: tuple[Action, ...] = ()
+    on_tick: tuple[Action, ...] = ()
+    location: Location
+
+
+class Transition(Node):
+    label: str
+    doc: str = ""
+    sources: tuple[str, ...]
+    target: str
+    guard: Expr | None = None  # None: always
+    actions: tuple[Action, ...] = ()
+    location: Location
+
+
+class StateGraph(Node):
+    name: str
+    doc: str = ""
+    files: tuple[str, ...]  # the entry file first, then included files
+    params: tuple[Param, ...] = ()
+    variables: tuple[Variable, ...] = ()
+    message: Message | None = None
+    states: tuple[State, ...]
+    transitions: tuple[Transition, ...]  # in evaluation order
+
+    def state(self, name: str) -> State:
+        return next(s for s in self.states if s.name == name)
+
+    @property
+    def initial_state(self) -> State:
+        return next(s for s in self.states if s.initial)
+
+
+for _model in (Call, Unary, Binary, Cond, If, Assign, Variable, State, Transition, StateGraph):
+    _model.model_rebuild()

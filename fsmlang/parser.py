@@ -1,0 +1,304 @@
+"""Source text -> syntax tree, with friendly syntax errors.
+
+The grammar (``grammar.lark``, LALR) is loaded once. Lark's exceptions become ``Diagnostic``s
+that name what was expected in the author's words; the parse tree becomes the frozen syntax tree
+of ``fsmlang.syntax`` through a non-recursive transformer, so deeply nested input cannot exhaust
+Python's stack.
+"""
+
+from __future__ import annotations
+
+import functools
+
+from lark import Lark, Token, Transformer_NonRecursive, Tree, v_args
+from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
+
+from fsmlang import syntax as s
+from fsmlang.diagnostics import Diagnostic
+
+MAX_BYTES = 2_000_000  # a controller this big is not hand-written; refuse before parsing
+MAX_DEPTH = 400  # nesting of the parse tree; real controllers stay under 30
+
+
+@functools.cache
+def _parser() -> Lark:
+    return Lark.open("grammar.lark", rel_to=__file__, parser="lalr", propagate_positions=True,
+                     maybe_placeholders=False)
+
+
+# How a terminal reads in "expected ..." messages.
+_TERMINAL_WORDS = {
+    "NAME": "a name", "QUANTITY": "a number", "INT": "an integer", "STRING": 'a "string"',
+    "UNIT_NAME": "`in UNIT`", "COMPARE": "a comparison", "ADD_OP": "`+` or `-`", "MUL_OP": "`*` or `/`",
+    "ASSIGN_OP": "`=`, `+=` or `-=`", "HOOK": "`entry`, `exit` or `tick`", "TRUE": "`true`",
+    "FALSE": "`false`", "BEHAVIOR": "`behavior`", "FRAGMENT": "`fragment`", "INITIAL": "`initial`",
+    "TERMINAL": "`terminal`", "PATH": "`path`", "IDLE": "`idle`", "$END": "the end of the file",
+}
+
+
+def _word(terminal: str) -> str:
+    if terminal in _TERMINAL_WORDS:
+        return _TERMINAL_WORDS[terminal]
+    pattern = _parser().get_terminal(terminal).pattern
+    return f"`{pattern.value}`" if pattern.type == "str" else terminal.lower()
+
+
+def _expected(names) -> str:
+    words = sorted({_word(n) for n in names if not n.startswith("__")})
+    if len(words) > 8:
+        words = words[:8] + ["..."]
+    return ", ".join(words)
+
+
+def _span_at(path: str, line: int, column: int, width: int = 1) -> s.Span:
+    return s.Span(path, max(line, 1), max(column, 1), max(line, 1), max(column, 1) + width)
+
+
+def _syntax_diagnostic(err: UnexpectedInput, path: str, text: str) -> Diagnostic:
+    if isinstance(err, UnexpectedCharacters):
+        ch = text[err.pos_in_stream] if err.pos_in_stream < len(text) else ""
+        shown = repr(ch)[1:-1] if ch.isprintable() and ch else f"U+{ord(ch):04X}" if ch else "?"
+        hint = "remove it" if not ch.isprintable() else f"expected {_expected(err.allowed)}"
+        if ch.isdigit() or ch == ".":
+            hint = "units are written right after the number: 70cm, 10cm/s, 90deg, 5s, 3ticks"
+        return Diagnostic("E100", f"unexpected character `{shown}`", _span_at(path, err.line, err.column), hint)
+    if isinstance(err, UnexpectedToken) and err.token.type != "$END":
+        tok = err.token
+        hint = f"expected {_expected(err.expected)}"
+        if tok.value == "=" and "COMPARE" in err.expected:
+            hint = "use `==` to compare; `=` assigns, inside `then { ... }` or `on ... { ... }`"
+        elif tok.type in _TERMINAL_WORDS and "NAME" in err.expected and tok.type not in ("QUANTITY", "STRING", "INT"):
+            hint = f"`{tok.value}` is a reserved word; choose another name"
+        span = s.Span(path, tok.line, tok.column, tok.end_line or tok.line,
+                      tok.end_column or tok.column + len(tok.value))
+        return Diagnostic("E101", f"unexpected `{tok.value}`", span, hint)
+    lines = text.splitlines() or [""]
+    expected = err.expected if isinstance(err, UnexpectedEOF) else getattr(err, "expected", [])
+    return Diagnostic("E102", "unexpected end of file",
+                      _span_at(path, len(lines), len(lines[-1]) + 1),
+                      f"expected {_expected(expected)}; is a `}}` missing?")
+
+
+def _too_deep(tree: Tree, path: str) -> Diagnostic | None:
+    stack = [(tree, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            m = node.meta
+            return Diagnostic("E104", f"expression nested more than {MAX_DEPTH} levels deep",
+                              _span_at(path, getattr(m, "line", 1), getattr(m, "column", 1)),
+                              "split it with a `var` or simplify it")
+        stack.extend((c, depth + 1) for c in node.children if isinstance(c, Tree))
+    return None
+
+
+def parse(text: str, path: str) -> tuple[s.Module | None, list[Diagnostic]]:
+    """Parse one file. On a syntax error return ``None`` and the diagnostic."""
+    if len(text) > MAX_BYTES:
+        return None, [Diagnostic("E103", f"file is {len(text):,} characters; the limit is {MAX_BYTES:,}",
+                                 _span_at(path, 1, 1), "split the controller with `include`")]
+    try:
+        tree = _parser().parse(text)
+    except UnexpectedInput as err:
+        return None, [_syntax_diagnostic(err, path, text)]
+    deep = _too_deep(tree, path)
+    if deep:
+        return None, [deep]
+    return _Build(path).transform(tree), []
+
+
+def _unquote(token: Token) -> str:
+    body = token.value[1:-1]
+    return body.replace('\\"', '"').replace("\\n", "\n").replace("\\\\", "\\")
+
+
+@v_args(meta=True)
+class _Build(Transformer_NonRecursive):
+    """Parse tree -> ``fsmlang.syntax`` objects."""
+
+    def __init__(self, path: str):
+        super().__init__()
+        self.path = path
+
+    def _span(self, meta) -> s.Span:
+        if getattr(meta, "empty", True):
+            return s.Span(self.path, 1, 1, 1, 1)
+        return s.Span(self.path, meta.line, meta.column, meta.end_line, meta.end_column)
+
+    def _tok(self, tok: Token) -> s.Span:
+        return s.Span(self.path, tok.line, tok.column, tok.end_line, tok.end_column)
+
+    # ---- file ---------------------------------------------------------------------------------
+    def start(self, meta, items):
+        header = items[0] if items and isinstance(items[0], s.Header) else None
+        decls = tuple(i for i in items if not isinstance(i, s.Header))
+        misplaced = [i for i in items[1:] if isinstance(i, s.Header)]
+        return s.Module(self.path, header, decls) if not misplaced else s.Module(
+            self.path, header, decls + tuple(misplaced))
+
+    def behavior_header(self, meta, c):
+        return s.Header("behavior", str(c[1]), _unquote(c[2]) if len(c) > 2 else "", self._span(meta))
+
+    def fragment_header(self, meta, c):
+        return s.Header("fragment", str(c[1]), _unquote(c[2]) if len(c) > 2 else "", self._span(meta))
+
+    def include(self, meta, c):
+        return s.Include(_unquote(c[0]), self._span(meta))
+
+    def param(self, meta, c):
+        doc = _unquote(c[2]) if len(c) > 2 else ""
+        return s.ParamDecl(str(c[0]), c[1], doc, self._span(meta), self._tok(c[0]))
+
+    def var(self, meta, c):
+        name = c[0]
+        if len(c) >= 3 and isinstance(c[1], Token) and c[1].type == "NAME":
+            type_tok, value, rest = c[1], c[2], c[3:]
+        else:
+            type_tok, value, rest = None, c[1], c[2:]
+        doc = _unquote(rest[0]) if rest else ""
+        return s.VarDecl(str(name), str(type_tok) if type_tok else None,
+                         self._tok(type_tok) if type_tok else None, value, doc, self._span(meta), self._tok(name))
+
+    def message(self, meta, c):
+        return s.MessageDecl(str(c[0]), int(c[1]), tuple(c[2:]), self._span(meta), self._tok(c[1]))
+
+    def field(self, meta, c):
+        name, (encoding, members), rest = c[0], c[1], list(c[2:])
+        unit = ""
+        if rest and rest[0].type == "UNIT_NAME":
+            unit = rest.pop(0).value[2:].strip()
+        offset = int(rest.pop(0))
+        doc = _unquote(rest[0]) if rest else ""
+        return s.FieldDecl(str(name), encoding, members, unit, offset, doc, self._span(meta), self._tok(name))
+
+    def enc_u8(self, meta, c):
+        return ("u8", ())
+
+    def enc_u16(self, meta, c):
+        return ("u16", ())
+
+    def enc_flag(self, meta, c):
+        return ("flag", ())
+
+    def enc_enum(self, meta, c):
+        return ("enum", tuple(str(x) for x in c))
+
+    def state(self, meta, c):
+        name, rest = c[0], c[1:]
+        markers, doc, leds, moves, hooks = [], "", [], [], []
+        for item in rest:
+            if isinstance(item, Token) and item.type == "STRING":
+                doc = _unquote(item)
+            elif isinstance(item, tuple) and item[0] == "marker":
+                markers.append((item[1], item[2]))
+            elif isinstance(item, tuple) and item[0] == "led":
+                leds.append(item[1:])
+            elif isinstance(item, tuple) and item[0] == "move":
+                moves.append(item[1:])
+            elif isinstance(item, s.Hook):
+                hooks.append(item)
+        return s.StateDecl(str(name), tuple(markers), doc, tuple(leds), tuple(moves), tuple(hooks),
+                           self._span(meta), self._tok(name))
+
+    def marker(self, meta, c):
+        return ("marker", str(c[0]), self._tok(c[0]))
+
+    def led(self, meta, c):
+        return ("led", c[0], self._span(meta))
+
+    def move(self, meta, c):
+        return ("move", c[0], self._span(meta))
+
+    def hook(self, meta, c):
+        return s.Hook(str(c[0]), c[1], self._span(meta))
+
+    def transition(self, meta, c):
+        label, rest = c[0], list(c[1:])
+        doc = _unquote(rest.pop(0)) if isinstance(rest[0], Token) and rest[0].type == "STRING" else ""
+        sources, target = rest.pop(0), rest.pop(0)
+        guard, actions = None, ()
+        for item in rest:
+            if isinstance(item, tuple) and item and item[0] == "guard":
+                guard = item[1]
+            else:
+                actions = item[1]
+        return s.TransitionDecl(str(label), doc, sources, str(target), self._tok(target), guard,
+                                actions, self._span(meta), self._tok(label))
+
+    def sources(self, meta, c):
+        return tuple((str(t), self._tok(t)) for t in c)
+
+    def guard(self, meta, c):
+        return ("guard", c[0])
+
+    def effect(self, meta, c):
+        return ("effect", c[0])
+
+    def block(self, meta, c):
+        return tuple(c)
+
+    def assign(self, meta, c):
+        return s.Assign(str(c[0]), self._tok(c[0]), str(c[1]), c[2], self._span(meta))
+
+    def if_action(self, meta, c):
+        otherwise = ()
+        if len(c) > 2:
+            otherwise = c[2] if isinstance(c[2], tuple) else (c[2],)
+        return s.If(c[0], c[1], otherwise, self._span(meta))
+
+    # ---- expressions --------------------------------------------------------------------------
+    def cond(self, meta, c):
+        return s.Conditional(c[0], c[1], c[2], self._span(meta))
+
+    def or_(self, meta, c):
+        return s.Binary("or", c[0], c[1], self._span(meta))
+
+    def and_(self, meta, c):
+        return s.Binary("and", c[0], c[1], self._span(meta))
+
+    def union_(self, meta, c):
+        return s.Binary("|", c[0], c[1], self._span(meta))
+
+    def not_(self, meta, c):
+        return s.Unary("not", c[0], self._span(meta))
+
+    def neg(self, meta, c):
+        return s.Unary("-", c[0], self._span(meta))
+
+    def compare(self, meta, c):
+        return s.Binary(str(c[1]), c[0], c[2], self._span(meta))
+
+    def binary(self, meta, c):
+        return s.Binary(str(c[1]), c[0], c[2], self._span(meta))
+
+    def call(self, meta, c):
+        args = c[1] if len(c) > 1 else ()
+        return s.Call(c[0], tuple(args), self._span(meta))
+
+    def arguments(self, meta, c):
+        return tuple(c)
+
+    def positional(self, meta, c):
+        return s.Argument(None, c[0], self._span(meta))
+
+    def keyword(self, meta, c):
+        return s.Argument(str(c[0]), c[1], self._span(meta))
+
+    def quantity(self, meta, c):
+        text = c[0].value
+        i = len(text)
+        while i and not (text[i - 1].isdigit() or text[i - 1] == "."):
+            i -= 1
+        return s.Number(float(text[:i]), text[i:], text, self._tok(c[0]))
+
+    def true(self, meta, c):
+        return s.Boolean(True, self._tok(c[0]))
+
+    def false(self, meta, c):
+        return s.Boolean(False, self._tok(c[0]))
+
+    def name(self, meta, c):
+        return c[0]
+
+    def dotted(self, meta, c):
+        return s.Name(tuple(str(t) for t in c), self._span(meta))

@@ -1,0 +1,58 @@
+"""Expressions of the StateGraph back to readable source text (for graph labels and messages)."""
+
+from __future__ import annotations
+
+from fsmlang import model as m
+from fsmlang import types as t
+
+_PRECEDENCE = {"or": 1, "and": 2, "==": 4, "!=": 4, "<": 4, "<=": 4, ">": 4, ">=": 4, "|": 5,
+               "+": 6, "-": 6, "*": 7, "/": 7}
+
+
+def _type(name: str) -> t.Type:
+    return t.TYPE_NAMES.get(name) or next((t.quantity(d) for d, n in t.DIM_NAMES.items() if n == name), t.NUMBER)
+
+
+def expr_text(e: m.Expr, parent: int = 0) -> str:
+    if isinstance(e, m.Const):
+        if e.targets:
+            return " | ".join(e.targets)
+        if isinstance(e.value, bool):
+            return "true" if e.value else "false"
+        if e.value is None:
+            return "?"
+        return t.format_quantity(e.value, _type(e.type))
+    if isinstance(e, m.Ref):
+        return e.name
+    if isinstance(e, m.Call):
+        if not e.args:
+            return e.name
+        from fsmlang.catalogue import PRIMITIVES
+
+        spec = PRIMITIVES[e.name]
+        parts = []
+        for arg in spec.args:
+            if arg.name in e.args:
+                text = expr_text(e.args[arg.name])
+                parts.append(f"{arg.name}: {text}" if arg.optional else text)
+        return f"{e.name}({', '.join(parts)})"
+    if isinstance(e, m.Unary):
+        inner = expr_text(e.operand, 8)
+        return f"not {inner}" if e.op == "not" else f"-{inner}"
+    if isinstance(e, m.Binary):
+        p = _PRECEDENCE[e.op]
+        text = f"{expr_text(e.left, p)} {e.op} {expr_text(e.right, p + 1)}"
+        return f"({text})" if p < parent else text
+    if isinstance(e, m.Cond):
+        text = f"if {expr_text(e.condition)} then {expr_text(e.then)} else {expr_text(e.otherwise)}"
+        return f"({text})" if parent else text
+    raise TypeError(type(e))
+
+
+def led_colours(e: m.Expr) -> list[str]:
+    """Every colour an LED expression can show, in order of appearance."""
+    if isinstance(e, m.Const):
+        return list(e.targets)
+    if isinstance(e, m.Cond):
+        return list(dict.fromkeys(led_colours(e.then) + led_colours(e.otherwise)))
+    return []

@@ -1,0 +1,211 @@
+"""The syntax tree: what the author wrote, as frozen dataclasses that keep their source spans.
+
+Nothing here is resolved: names are names, units are the text written. ``fsmlang.builder``
+turns this tree into the validated ``StateGraph``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True, slots=True)
+class Span:
+    path: str
+    line: int
+    column: int
+    end_line: int
+    end_column: int
+
+    def to(self, other: Span) -> Span:
+        return Span(self.path, self.line, self.column, other.end_line, other.end_column)
+
+
+# ---- expressions ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Number:
+    value: float  # the number as written, before its unit
+    unit: str  # "" when plain
+    text: str
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Boolean:
+    value: bool
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Name:
+    parts: tuple[str, ...]  # ("camera", "sees") for a dotted name
+    span: Span
+
+    @property
+    def dotted(self) -> str:
+        return ".".join(self.parts)
+
+
+@dataclass(frozen=True, slots=True)
+class Argument:
+    keyword: str | None
+    value: Expr
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Call:
+    callee: Name
+    args: tuple[Argument, ...]
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Unary:
+    op: str  # "-" | "not"
+    operand: Expr
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Binary:
+    op: str  # + - * / == != < <= > >= and or |
+    left: Expr
+    right: Expr
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Conditional:
+    condition: Expr
+    then: Expr
+    otherwise: Expr
+    span: Span
+
+
+Expr = Number | Boolean | Name | Call | Unary | Binary | Conditional
+
+
+# ---- actions ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Assign:
+    target: str
+    target_span: Span
+    op: str  # "=" | "+=" | "-="
+    value: Expr
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class If:
+    condition: Expr
+    then: tuple[Action, ...]
+    otherwise: tuple[Action, ...]
+    span: Span
+
+
+Action = Assign | If
+
+
+# ---- declarations -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Header:
+    kind: str  # "behavior" | "fragment"
+    name: str
+    doc: str
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Include:
+    path: str
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class ParamDecl:
+    name: str
+    value: Expr
+    doc: str
+    span: Span
+    name_span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class VarDecl:
+    name: str
+    type_name: str | None
+    type_span: Span | None
+    value: Expr
+    doc: str
+    span: Span
+    name_span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class FieldDecl:
+    name: str
+    encoding: str  # "u8" | "u16" | "flag" | "enum"
+    members: tuple[str, ...]
+    unit: str  # "" when the field holds a plain number
+    offset: int
+    doc: str
+    span: Span
+    name_span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class MessageDecl:
+    name: str
+    size: int
+    fields: tuple[FieldDecl, ...]
+    span: Span
+    size_span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Hook:
+    kind: str  # "entry" | "exit" | "tick"
+    actions: tuple[Action, ...]
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class StateDecl:
+    name: str
+    markers: tuple[tuple[str, Span], ...]
+    doc: str
+    leds: tuple[tuple[Expr, Span], ...]
+    moves: tuple[tuple[Expr, Span], ...]
+    hooks: tuple[Hook, ...]
+    span: Span
+    name_span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class TransitionDecl:
+    label: str
+    doc: str
+    sources: tuple[tuple[str, Span], ...]
+    target: str
+    target_span: Span
+    guard: Expr | None
+    actions: tuple[Action, ...]
+    span: Span
+    label_span: Span
+
+
+Declaration = Include | ParamDecl | VarDecl | MessageDecl | StateDecl | TransitionDecl
+
+
+@dataclass(frozen=True, slots=True)
+class Module:
+    path: str
+    header: Header | None
+    declarations: tuple[Declaration, ...] = field(default_factory=tuple)
