@@ -1,0 +1,608 @@
+"""Arenas: the 8 m x 4 m worlds of the paper's Fig. 3, described by small TOML files.
+
+Coordinates are metres, origin at the lower-left corner, x to the right, y up. The outer walls
+are implicit: they run along the four sides of the ``size`` rectangle.
+
+Arena file reference (``arenas/<name>.toml``)::
+
+    name = "obstacle1"                  # required, a short identifier
+    description = "one box mid-arena"   # optional free text
+    size = [8.0, 4.0]                   # required: width, height (m)
+    goal = [6.6, 3.2]                   # required: the goal marker (camera-visible; a robot
+                                        #   detects it within 30 cm)
+    # top-level keys (name, description, size, goal) go before the first [table]
+
+    [nest]                              # required: the region the ground sensor sees
+    rect = [0.2, 0.5, 2.2, 3.5]         #   [x_min, y_min, x_max, y_max] ...
+    # polygon = [[0.2, 0.5], [2.2, 0.5], [2.2, 3.5], [0.2, 3.5]]   # ... or a polygon
+
+    [light]                             # optional table
+    position = [1.2, 2.0]               #   default: the nest centroid (the light hangs above it)
+    intensity = 3.0                     #   default 3.0, must be > 0
+
+    [start]                             # optional: where robots are placed; default = the nest
+    rect = [0.3, 0.6, 2.1, 3.4]         #   rect or polygon, like [nest]
+
+    [[obstacle]]                        # zero or more; each one rect or polygon
+    rect = [3.6, 0.8, 4.4, 4.0]
+    [[obstacle]]
+    polygon = [[5, 0], [6, 0], [6, 2], [5.5, 2], [5.5, 0.5], [5, 0.5]]   # an L
+
+Polygons are lists of ``[x, y]`` vertices in either winding, open or closed (a repeated first
+vertex is dropped), at least three distinct points, and must be simple (no self-intersection).
+Numbers may be written as integers. Unknown keys are errors.
+
+Errors are :class:`ArenaError` with the file, a dotted field path (obstacles counted from 0:
+``obstacle[2].polygon`` is the third ``[[obstacle]]``), a message and a hint. Loading checks:
+TOML syntax (with line and column), missing/unknown/mistyped keys, polygon validity, nest/start/
+obstacles/light/goal inside the arena, the start area not overlapping an obstacle, the goal at
+least a foot-bot radius from every obstacle and wall, the start centroid in the free space of a
+foot-bot, and the goal reachable from the start centroid by a foot-bot (the free space eroded by
+``FOOTBOT_RADIUS`` connects them).
+
+Inflation (:meth:`Arena.free_space` with ``inflate > 0``) buffers the obstacles with round joins
+and ``QUAD_SEGS`` segments per quarter circle; the vertices lie on the true circle, so the
+inflated polygon is at most ``inflate * (1 - cos(pi / (4 * QUAD_SEGS)))`` (1.6 mm for a foot-bot)
+inside the exact Minkowski sum.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import shapely
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    StrictFloat,
+    StrictStr,
+    ValidationError,
+    model_validator,
+)
+from shapely.geometry import Point, Polygon, box
+from shapely.geometry.polygon import orient
+
+FOOTBOT_RADIUS = 0.085036758
+"""Foot-bot body radius (m), as in ARGoS."""
+
+ARENAS_DIR = Path(__file__).resolve().parent.parent / "arenas"
+DEFAULT_ARENA = "open1"
+QUAD_SEGS = 4
+"""Segments per quarter circle when inflating obstacles."""
+
+DEFAULT_LIGHT_INTENSITY = 3.0
+
+# Table III of the paper: A* path length (m) per environment, keyed by our arena names
+# (environments 1..8 = open1..3, obstacle1..3, complex1..2).
+PAPER_ASTAR_M: dict[str, float] = {
+    "open1": 5.00,
+    "open2": 5.64,
+    "open3": 6.645,
+    "obstacle1": 7.215,
+    "obstacle2": 7.945,
+    "obstacle3": 8.625,
+    "complex1": 7.155,
+    "complex2": 9.56,
+}
+
+_AREA_EPS = 1e-9
+
+Vertex = tuple[float, float]
+
+
+class ArenaError(Exception):
+    """An arena file (or arena) is not usable. ``str()`` is ``"path: field: message (hint)"``."""
+
+    def __init__(self, path: str | Path | None, field: str, message: str, hint: str = ""):
+        super().__init__(None if path is None else str(path), field, message, hint)
+        self.path = None if path is None else str(path)
+        self.field = field
+        self.message = message
+        self.hint = hint
+
+    def __str__(self) -> str:
+        parts = [self.path or "<arena>"]
+        if self.field:
+            parts.append(self.field)
+        parts.append(self.message + (f" ({self.hint})" if self.hint else ""))
+        return ": ".join(parts)
+
+
+# --------------------------------------------------------------------------- file schema
+
+
+class _Spec(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+XY = tuple[StrictFloat, StrictFloat]
+
+
+class RegionSpec(_Spec):
+    rect: tuple[StrictFloat, StrictFloat, StrictFloat, StrictFloat] | None = None
+    polygon: Annotated[list[XY], Field(min_length=3)] | None = None
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> RegionSpec:
+        if (self.rect is None) == (self.polygon is None):
+            raise ValueError("give exactly one of `rect = [x_min, y_min, x_max, y_max]` or "
+                             "`polygon = [[x, y], ...]`")
+        return self
+
+
+class LightSpec(_Spec):
+    position: XY | None = None
+    intensity: StrictFloat = DEFAULT_LIGHT_INTENSITY
+
+
+class ArenaSpec(_Spec):
+    name: Annotated[StrictStr, Field(min_length=1)]
+    description: StrictStr = ""
+    size: tuple[StrictFloat, StrictFloat]
+    nest: RegionSpec
+    light: LightSpec = LightSpec()
+    goal: XY
+    start: RegionSpec | None = None
+    obstacle: list[RegionSpec] = []
+
+
+def _spec_for(loc: tuple) -> type[BaseModel] | None:
+    keys = [k for k in loc if isinstance(k, str)]
+    if not keys:
+        return ArenaSpec
+    if keys[0] in ("nest", "start", "obstacle") and len(keys) == 1:
+        return RegionSpec
+    if keys[0] == "light" and len(keys) == 1:
+        return LightSpec
+    return None
+
+
+def _dotted(loc: tuple) -> str:
+    out = ""
+    for k in loc:
+        if isinstance(k, int):
+            out += f"[{k}]"
+        else:
+            out += ("." if out else "") + str(k)
+    return out
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    s = repr(value)
+    return s if len(s) <= limit else s[: limit - 3] + "..."
+
+
+def _from_validation_error(err: ValidationError, path: str | None) -> ArenaError:
+    e = err.errors()[0]
+    loc = tuple(e["loc"])
+    kind = e["type"]
+    if kind == "extra_forbidden":
+        spec = _spec_for(loc[:-1])
+        allowed = list(spec.model_fields) if spec else []
+        key = str(loc[-1])
+        close = difflib.get_close_matches(key, allowed, n=1)
+        hint = (f"did you mean `{close[0]}`? " if close else "") + (
+            f"allowed here: {', '.join(allowed)}" if allowed else "")
+        if len(loc) > 1 and key in ArenaSpec.model_fields:
+            hint = (f"`{key}` is a top-level key: write it before the first [table], or it "
+                    f"belongs to the table above it")
+        return ArenaError(path, _dotted(loc), f"unknown field `{key}`", hint)
+    if kind == "missing" and isinstance(loc[-1], int):
+        return ArenaError(path, _dotted(loc[:-1]), f"too few values (item {loc[-1]} is missing)")
+    if kind == "too_short" and loc and loc[-1] == "polygon":
+        return ArenaError(path, _dotted(loc), "a polygon needs at least 3 vertices "
+                          f"(got {_short(e.get('input'))})")
+    if kind == "missing":
+        return ArenaError(path, _dotted(loc), "missing required field",
+                          "see the format reference in runtime/arena.py")
+    msg = e["msg"]
+    if msg.startswith("Value error, "):
+        return ArenaError(path, _dotted(loc), msg[len("Value error, "):])
+    return ArenaError(path, _dotted(loc), f"{msg} (got {_short(e.get('input'))})")
+
+
+# --------------------------------------------------------------------------- the arena
+
+
+class _Cache(dict):
+    """Derived geometry; invisible to equality and dropped on pickling."""
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _Cache)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __reduce__(self):
+        return (_Cache, ())
+
+
+class Arena(BaseModel):
+    """A validated arena. Vertex sequences are tuples of ``(x, y)`` (counter-clockwise).
+
+    Build one with :func:`load_arena` or :func:`parse_arena` (they run the geometric checks);
+    constructing ``Arena(...)`` directly only checks types.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str
+    description: str = ""
+    width: float
+    height: float
+    nest: tuple[Vertex, ...]
+    light_position: Vertex
+    light_intensity: float = DEFAULT_LIGHT_INTENSITY
+    goal: Vertex
+    start: tuple[Vertex, ...]
+    obstacles: tuple[tuple[Vertex, ...], ...] = ()
+    source_path: str | None = None
+
+    _cache: _Cache = PrivateAttr(default_factory=_Cache)
+
+    def _cached(self, key: Any, make):
+        c = self._cache
+        if key not in c:
+            c[key] = make()
+        return c[key]
+
+    # -- shapely views -------------------------------------------------------------------
+    @property
+    def bounds_polygon(self) -> Polygon:
+        return self._cached("box", lambda: box(0.0, 0.0, self.width, self.height))
+
+    @property
+    def nest_polygon(self) -> Polygon:
+        return self._cached("nest", lambda: _prepared(Polygon(self.nest)))
+
+    @property
+    def start_polygon(self) -> Polygon:
+        return self._cached("start", lambda: _prepared(Polygon(self.start)))
+
+    @property
+    def obstacle_polygons(self) -> tuple[Polygon, ...]:
+        return self._cached("obstacle_polys", lambda: tuple(Polygon(o) for o in self.obstacles))
+
+    @property
+    def nest_centroid(self) -> Vertex:
+        c = self.nest_polygon.centroid
+        return (c.x, c.y)
+
+    @property
+    def start_centroid(self) -> Vertex:
+        """The point paths start from (the start area's centroid)."""
+        c = self.start_polygon.centroid
+        return (c.x, c.y)
+
+    def obstacle_union(self):
+        """Union of all obstacles (an empty geometry when there are none)."""
+        return self._cached("union", lambda: _prepared(shapely.union_all(self.obstacle_polygons)))
+
+    def free_space(self, inflate: float = 0.0):
+        """Where a disc of radius ``inflate`` may have its centre: the arena rectangle shrunk by
+        ``inflate`` minus the obstacles grown by ``inflate`` (round joins, ``QUAD_SEGS``).
+        A Polygon or MultiPolygon (possibly empty)."""
+        inflate = float(inflate)
+        key = ("free", round(inflate, 12))
+
+        def make():
+            w, h = self.width, self.height
+            if 2 * inflate >= min(w, h):
+                return Polygon()
+            inner = box(inflate, inflate, w - inflate, h - inflate)
+            obs = self.obstacle_union()
+            if obs.is_empty:
+                return _prepared(inner)
+            if inflate > 0:
+                obs = obs.buffer(inflate, quad_segs=QUAD_SEGS)
+            return _prepared(orient_geometry(inner.difference(obs)))
+
+        return self._cached(key, make)
+
+    # -- line-of-sight support -------------------------------------------------------------
+    def obstacle_edges(self) -> np.ndarray:
+        """(E, 4) float64 rows ``x0, y0, x1, y1``: every edge of the obstacles' union."""
+
+        def make():
+            rows = []
+            for ring in _rings(self.obstacle_union()):
+                c = np.asarray(ring.coords, dtype=np.float64)
+                rows.append(np.hstack([c[:-1], c[1:]]))
+            out = np.vstack(rows) if rows else np.zeros((0, 4), dtype=np.float64)
+            out = np.ascontiguousarray(out, dtype=np.float64)
+            out.flags.writeable = False
+            return out
+
+        return self._cached("obstacle_edges", make)
+
+    def edges(self) -> np.ndarray:
+        """(E, 4) float64: :meth:`obstacle_edges` followed by the four outer walls."""
+
+        def make():
+            w, h = self.width, self.height
+            walls = np.array([[0, 0, w, 0], [w, 0, w, h], [w, h, 0, h], [0, h, 0, 0]],
+                             dtype=np.float64)
+            out = np.ascontiguousarray(np.vstack([self.obstacle_edges(), walls]))
+            out.flags.writeable = False
+            return out
+
+        return self._cached("edges", make)
+
+    # -- queries -------------------------------------------------------------------------
+    def nest_contains(self, xy) -> np.ndarray:
+        """Boolean array: which points ``xy`` (shape (..., 2)) are inside the nest."""
+        xy = np.asarray(xy, dtype=np.float64)
+        return shapely.contains_xy(self.nest_polygon, xy[..., 0], xy[..., 1])
+
+    def sample_start(self, n: int, radius: float = FOOTBOT_RADIUS,
+                     rng: np.random.Generator | None = None) -> np.ndarray:
+        """``n`` disc centres, pairwise at least ``2 * radius`` apart, with each disc inside the
+        start area and clear of obstacles and walls. Random sequential addition; when that jams,
+        a randomly placed hexagonal lattice. Raises :class:`ArenaError` when they cannot fit."""
+        rng = np.random.default_rng() if rng is None else rng
+        if n <= 0:
+            return np.zeros((0, 2), dtype=np.float64)
+        region = self.start_polygon.buffer(-radius).intersection(self.free_space(radius))
+        if region.is_empty or region.area <= 0:
+            raise ArenaError(self.source_path, "start",
+                             f"no room for a robot of radius {radius:g} m in the start area")
+        shapely.prepare(region)
+        sep = 2.0 * radius * (1.0 + 1e-9)
+        pts = _random_sequential(region, n, sep, rng)
+        if pts is None:
+            pts, room = _lattice(region, n, sep * (1.0 + 1e-6), rng)
+            if pts is None:
+                raise ArenaError(self.source_path, "start",
+                                 f"cannot place {n} robots of radius {radius:g} m in the start "
+                                 f"area (room for about {room})", "enlarge the start area")
+        return pts
+
+
+def _prepared(geom):
+    shapely.prepare(geom)
+    return geom
+
+
+def orient_geometry(geom):
+    """Polygons with counter-clockwise exteriors and clockwise holes (interior on the left)."""
+    parts = [orient(p, 1.0) for p in shapely.get_parts(geom) if isinstance(p, Polygon)]
+    if not parts:
+        return Polygon()
+    return parts[0] if len(parts) == 1 else shapely.MultiPolygon(parts)
+
+
+def _rings(geom):
+    for p in shapely.get_parts(geom):
+        if isinstance(p, Polygon) and not p.is_empty:
+            yield p.exterior
+            yield from p.interiors
+
+
+def _random_sequential(region, n: int, sep: float, rng: np.random.Generator, patience: int = 2000):
+    """Random sequential addition; ``None`` once ``patience`` in-region draws in a row fail."""
+    x0, y0, x1, y1 = region.bounds
+    accepted = np.empty((n, 2))
+    k = 0
+    misses = 0
+    sep2 = sep * sep
+    for _ in range(10000):
+        cand = rng.uniform((x0, y0), (x1, y1), size=(512, 2))
+        for p in cand[shapely.contains_xy(region, cand[:, 0], cand[:, 1])]:
+            if k and np.min(np.sum((accepted[:k] - p) ** 2, axis=1)) < sep2:
+                misses += 1
+                if misses > patience:
+                    return None
+                continue
+            accepted[k] = p
+            k += 1
+            misses = 0
+            if k == n:
+                return accepted
+    return None
+
+
+def _lattice(region, n: int, sep: float, rng: np.random.Generator):
+    x0, y0, x1, y1 = region.bounds
+    diag = math.hypot(x1 - x0, y1 - y0)
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    m = int(diag / sep) + 2
+    i, j = np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1))
+    base = np.stack([(i + 0.5 * (j % 2)) * sep, j * sep * math.sqrt(3) / 2], axis=-1).reshape(-1, 2)
+    best = 0
+    for _ in range(24):
+        a = rng.uniform(0, math.pi / 3)
+        rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+        pts = base @ rot.T + (cx, cy) + rng.uniform(-sep, sep, size=2)
+        pts = pts[shapely.contains_xy(region, pts[:, 0], pts[:, 1])]
+        best = max(best, len(pts))
+        if len(pts) >= n:
+            return pts[rng.choice(len(pts), size=n, replace=False)], best
+    return None, best
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def arena_names() -> list[str]:
+    """Names of the arenas shipped in the repository's ``arenas/`` folder, sorted."""
+    return sorted(p.stem for p in ARENAS_DIR.glob("*.toml"))
+
+
+def resolve_arena_path(name_or_path: str | Path) -> Path:
+    """A path to a ``.toml`` file, or a bare name (with or without ``.toml``) in ``arenas/``."""
+    s = str(name_or_path)
+    p = Path(s)
+    if p.exists() or "/" in s or "\\" in s:
+        return p
+    stem = s[:-5] if s.endswith(".toml") else s
+    return ARENAS_DIR / f"{stem}.toml"
+
+
+def load_arena(name_or_path: str | Path) -> Arena:
+    """Load and validate an arena file (a path, or a name from ``arenas/``)."""
+    path = resolve_arena_path(name_or_path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        names = ", ".join(arena_names())
+        raise ArenaError(str(name_or_path), "", "no such arena file",
+                         f"known arenas: {names}" if names else "") from None
+    except OSError as e:
+        raise ArenaError(str(path), "", f"cannot read: {e.strerror or e}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ArenaError(str(path), "toml", f"not UTF-8 text ({e.reason} at byte {e.start})") from None
+    return parse_arena(text, str(path))
+
+
+_TOML_POS = re.compile(r"^(.*?)\s*\(at (?:line (\d+), column (\d+)|end of document)\)\s*$")
+
+
+def parse_arena(text: str, path: str | None = None) -> Arena:
+    """Parse and validate arena TOML text; ``path`` is used in error messages."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        msg = str(e)
+        m = _TOML_POS.match(msg)
+        if m and m.group(2):
+            where = f"line {m.group(2)}, column {m.group(3)}"
+        elif m:
+            where = "end of file"
+        else:
+            where = ""
+        what = m.group(1) if m else msg
+        raise ArenaError(path, "toml", f"syntax error at {where}: {what}" if where else
+                         f"syntax error: {what}", "check quotes, brackets and `key = value`") from None
+    return arena_from_dict(data, path)
+
+
+def arena_from_dict(data: dict, path: str | None = None) -> Arena:
+    """Validate already-parsed arena data (the TOML document as a dict)."""
+    try:
+        spec = ArenaSpec.model_validate(data)
+    except ValidationError as e:
+        raise _from_validation_error(e, path) from None
+    return _build(spec, path)
+
+
+def _region(spec: RegionSpec, field: str, path: str | None) -> tuple[Polygon, str]:
+    if spec.rect is not None:
+        x0, y0, x1, y1 = spec.rect
+        f = f"{field}.rect"
+        if not (x1 > x0 and y1 > y0):
+            raise ArenaError(path, f, "need x_max > x_min and y_max > y_min",
+                             "rect is [x_min, y_min, x_max, y_max]")
+        return orient(box(x0, y0, x1, y1), 1.0), f
+    f = f"{field}.polygon"
+    pts = [tuple(map(float, p)) for p in spec.polygon]
+    if len(pts) > 1 and pts[0] == pts[-1]:
+        pts = pts[:-1]
+    dedup = [p for k, p in enumerate(pts) if p != pts[k - 1]] if len(pts) > 1 else pts
+    if len(set(dedup)) < 3:
+        raise ArenaError(path, f, "a polygon needs at least 3 distinct vertices")
+    poly = Polygon(dedup)
+    if not poly.is_valid:
+        why = shapely.is_valid_reason(poly)
+        why = re.sub(r"\[([-\d.e]+) ([-\d.e]+)\]", r" near (\1, \2)", why)
+        raise ArenaError(path, f, f"polygon is not valid: {why}",
+                         "vertices must go around the outline without crossing")
+    if poly.area <= _AREA_EPS:
+        raise ArenaError(path, f, "polygon has no area")
+    return orient(poly, 1.0), f
+
+
+def _verts(poly: Polygon) -> tuple[Vertex, ...]:
+    return tuple((float(x), float(y)) for x, y in poly.exterior.coords[:-1])
+
+
+def _outside(poly: Polygon, arena_box: Polygon) -> bool:
+    return poly.difference(arena_box).area > _AREA_EPS
+
+
+def _build(spec: ArenaSpec, path: str | None) -> Arena:
+    w, h = spec.size
+    r = FOOTBOT_RADIUS
+    if not (w > 0 and h > 0):
+        raise ArenaError(path, "size", f"width and height must be positive (got {w:g} x {h:g})")
+    if min(w, h) <= 4 * r:
+        raise ArenaError(path, "size", f"{w:g} x {h:g} m is too small for a foot-bot")
+    abox = box(0, 0, w, h)
+    dims = f"the {w:g} x {h:g} m arena"
+
+    nest, nest_f = _region(spec.nest, "nest", path)
+    if _outside(nest, abox):
+        raise ArenaError(path, nest_f, f"nest extends outside {dims}",
+                         "coordinates start at (0, 0) in the lower-left corner")
+    if spec.start is not None:
+        start, start_f = _region(spec.start, "start", path)
+        if _outside(start, abox):
+            raise ArenaError(path, start_f, f"start area extends outside {dims}")
+    else:
+        start, start_f = nest, nest_f
+
+    obstacles: list[Polygon] = []
+    for i, o in enumerate(spec.obstacle):
+        poly, f = _region(o, f"obstacle[{i}]", path)
+        if _outside(poly, abox):
+            raise ArenaError(path, f, f"obstacle extends outside {dims}",
+                             "outer walls are implicit; obstacles must lie inside")
+        obstacles.append(poly)
+
+    for i, poly in enumerate(obstacles):
+        if start.intersection(poly).area > _AREA_EPS:
+            what = "start area" if spec.start is not None else "start area (the nest)"
+            raise ArenaError(path, start_f, f"{what} overlaps obstacle[{i}]",
+                             "robots are placed there; move the obstacle or shrink the area")
+
+    lx, ly = spec.light.position if spec.light.position is not None else (
+        nest.centroid.x, nest.centroid.y)
+    if not (0 <= lx <= w and 0 <= ly <= h):
+        raise ArenaError(path, "light.position", f"light ({lx:g}, {ly:g}) is outside {dims}")
+    if not spec.light.intensity > 0:
+        raise ArenaError(path, "light.intensity", "intensity must be positive")
+
+    gx, gy = spec.goal
+    if not (0 < gx < w and 0 < gy < h):
+        raise ArenaError(path, "goal", f"goal ({gx:g}, {gy:g}) is outside {dims}")
+    wall_d = min(gx, gy, w - gx, h - gy)
+    if wall_d < r:
+        raise ArenaError(path, "goal", f"goal is {wall_d:.3f} m from the outer wall, closer than "
+                         f"the foot-bot radius {r:.3f} m")
+    g = Point(gx, gy)
+    for i, poly in enumerate(obstacles):
+        d = poly.distance(g)
+        if d == 0:
+            raise ArenaError(path, "goal", f"goal ({gx:g}, {gy:g}) lies inside obstacle[{i}]")
+        if d < r:
+            raise ArenaError(path, "goal", f"goal is {d:.3f} m from obstacle[{i}], closer than "
+                             f"the foot-bot radius {r:.3f} m", "a robot could never reach it")
+
+    arena = Arena(
+        name=spec.name, description=spec.description, width=w, height=h,
+        nest=_verts(nest), light_position=(lx, ly), light_intensity=spec.light.intensity,
+        goal=(gx, gy), start=_verts(start), obstacles=tuple(_verts(p) for p in obstacles),
+        source_path=path,
+    )
+
+    free = arena.free_space(r)
+    sx, sy = arena.start_centroid
+    s = Point(sx, sy)
+    comp = next((p for p in shapely.get_parts(free) if p.covers(s)), None)
+    if comp is None:
+        raise ArenaError(path, start_f, f"the start centroid ({sx:.2f}, {sy:.2f}) is within a "
+                         f"foot-bot radius of a wall or obstacle (or outside the start area's "
+                         f"free space)", "paths start there; make the start area convex and clear")
+    if not comp.covers(g):
+        raise ArenaError(path, "goal", f"goal ({gx:g}, {gy:g}) is unreachable from the start "
+                         f"({sx:.2f}, {sy:.2f}) for a foot-bot of radius {r:.3f} m",
+                         f"gaps between obstacles must be wider than {2 * r:.2f} m")
+    return arena

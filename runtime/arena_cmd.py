@@ -1,0 +1,214 @@
+"""Arena commands (``show``, ``path``) and the arena picture that replay frames reuse.
+
+Picture layout: a title band on top, then the arena at ``scale`` px/m with a margin on every
+side; :func:`world_to_pixel` maps metres to pixels (y flipped) for that layout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+from fsmlang.palette import LANDMARKS
+
+from .arena import FOOTBOT_RADIUS, Arena, ArenaError, load_arena
+from .paths import PlannedPath, astar_path, geodesic_path
+
+FLOOR = (250, 250, 250)
+OUTSIDE = (255, 255, 255)
+WALL = (40, 40, 40)
+OBSTACLE = (150, 150, 150)
+OBSTACLE_EDGE = (90, 90, 90)
+NEST = (170, 210, 250)
+START_EDGE = (40, 80, 200)
+LIGHT = (255, 220, 0)
+LIGHT_EDGE = (200, 140, 0)
+GOAL = LANDMARKS["goal"]
+ASTAR = (220, 30, 30)
+GEODESIC = (0, 0, 0)
+TEXT = (20, 20, 20)
+
+
+def layout(scale: float = 100.0) -> tuple[int, int]:
+    """``(margin_px, title_px)`` used by :func:`render_arena` at ``scale`` px/m."""
+    return max(4, round(0.15 * scale)), max(12, round(0.26 * scale))
+
+
+def image_size(arena: Arena, scale: float = 100.0) -> tuple[int, int]:
+    margin, title = layout(scale)
+    return (round(arena.width * scale) + 2 * margin,
+            round(arena.height * scale) + 2 * margin + title)
+
+
+def world_to_pixel(arena: Arena, xy, scale: float = 100.0) -> np.ndarray:
+    """Pixel coordinates (float, (..., 2)) of world points ``xy`` (m) in a :func:`render_arena`
+    picture drawn at ``scale`` px/m."""
+    margin, title = layout(scale)
+    xy = np.asarray(xy, dtype=np.float64)
+    px = margin + xy[..., 0] * scale
+    py = title + margin + (arena.height - xy[..., 1]) * scale
+    return np.stack([px, py], axis=-1)
+
+
+def _font(size: int):
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow without FreeType sizes
+        return ImageFont.load_default()
+
+
+def _poly(arena: Arena, verts, scale: float) -> list[tuple[float, float]]:
+    return [tuple(p) for p in world_to_pixel(arena, verts, scale).tolist()]
+
+
+def _disc(draw: ImageDraw.ImageDraw, c, r_px: float, fill, outline=None, width: int = 1) -> None:
+    x, y = c
+    draw.ellipse([x - r_px, y - r_px, x + r_px, y + r_px], fill=fill, outline=outline, width=width)
+
+
+def render_arena(arena: Arena, size_px_per_m: float = 100, title: str | None = None) -> Image.Image:
+    """The arena as an RGB picture: walls, obstacles (grey), nest (light blue), start-area
+    outline, light (yellow dot), goal (pink disc, with a faint 30 cm detection ring)."""
+    s = float(size_px_per_m)
+    img = Image.new("RGB", image_size(arena, s), OUTSIDE)
+    d = ImageDraw.Draw(img)
+    corners = [(0, 0), (arena.width, 0), (arena.width, arena.height), (0, arena.height)]
+    d.polygon(_poly(arena, corners, s), fill=FLOOR)
+    d.polygon(_poly(arena, arena.nest, s), fill=NEST)
+    start = _poly(arena, arena.start, s)
+    _dashed(d, start + start[:1], START_EDGE, width=max(1, round(s / 60)), dash=max(3, s / 12))
+    for o in arena.obstacles:
+        d.polygon(_poly(arena, o, s), fill=OBSTACLE, outline=OBSTACLE_EDGE)
+    d.line(_poly(arena, corners + corners[:1], s), fill=WALL, width=max(2, round(s / 30)))
+    draw_landmarks(img, arena, s)
+    margin, band = layout(s)
+    text = arena.name if title is None else title
+    d.text((margin, band / 2), text, fill=TEXT, font=_font(max(10, round(0.17 * s))), anchor="lm")
+    return img
+
+
+def draw_landmarks(img: Image.Image, arena: Arena, scale: float) -> None:
+    """The light (yellow dot) and the goal (pink disc, faint 30 cm detection ring)."""
+    d = ImageDraw.Draw(img)
+    light = world_to_pixel(arena, arena.light_position, scale)
+    _disc(d, light, max(3, 0.08 * scale), LIGHT, LIGHT_EDGE, max(1, round(scale / 80)))
+    goal = world_to_pixel(arena, arena.goal, scale)
+    _disc(d, goal, 0.30 * scale, None, (255, 190, 220), 1)
+    _disc(d, goal, max(3, 0.09 * scale), GOAL, None)
+
+
+def _dashed(d: ImageDraw.ImageDraw, pts, fill, width: int = 1, dash: float = 8.0) -> None:
+    on, carry = True, dash
+    for (x0, y0), (x1, y1) in zip(pts[:-1], pts[1:], strict=True):
+        seg = math.hypot(x1 - x0, y1 - y0)
+        t = 0.0
+        while t < seg:
+            step = min(carry, seg - t)
+            if on:
+                a, b = t / seg, (t + step) / seg
+                d.line([(x0 + a * (x1 - x0), y0 + a * (y1 - y0)),
+                        (x0 + b * (x1 - x0), y0 + b * (y1 - y0))], fill=fill, width=width)
+            t += step
+            carry -= step
+            if carry <= 1e-9:
+                on, carry = not on, dash
+
+
+def draw_path(img: Image.Image, arena: Arena, path: PlannedPath, scale: float, fill,
+              width: int = 2, dashed: bool = False) -> None:
+    d = ImageDraw.Draw(img)
+    pts = [tuple(p) for p in world_to_pixel(arena, path.points, scale).tolist()]
+    if dashed:
+        _dashed(d, pts, fill, width=width, dash=max(4, scale / 12))
+    else:
+        d.line(pts, fill=fill, width=width, joint="curve")
+
+
+def show(arena: str, out: str, with_paths: bool = True, scale: float = 100) -> int:
+    """Draw ``arena`` (a name or path) to the PNG ``out``; with the A* path (red) and the
+    geodesic (dashed black). 0 on success, 2 (with ``error: ...`` on stderr) on failure."""
+    try:
+        a = load_arena(arena)
+        title = a.name
+        paths = None
+        if with_paths:
+            astar, geo = astar_path(a), geodesic_path(a)
+            paths = (astar, geo)
+            title = (f"{a.name}   A* {astar.length:.2f} m (red)   "
+                     f"geodesic {geo.length:.2f} m (dashed)")
+        img = render_arena(a, scale, title=title)
+        if paths:
+            draw_path(img, a, paths[0], scale, ASTAR, width=max(2, round(scale / 40)))
+            draw_path(img, a, paths[1], scale, GEODESIC, width=max(1, round(scale / 60)),
+                      dashed=True)
+            draw_landmarks(img, a, scale)  # markers on top of the paths
+        img.save(out, format="PNG")
+    except ArenaError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except (OSError, ValueError) as e:
+        print(f"error: cannot write {out}: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _pts(path: PlannedPath) -> list[list[float]]:
+    return [[round(x, 4), round(y, 4)] for x, y in path.points]
+
+
+def path(arena: str, as_json: bool = False, resolution: float = 0.05) -> int:
+    """Print the A* (grid ``resolution``) and geodesic lengths and polylines of ``arena``."""
+    try:
+        a = load_arena(arena)
+        astar, geo = astar_path(a, resolution=resolution), geodesic_path(a)
+    except ArenaError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if as_json:
+        doc = {
+            "arena": a.name,
+            "source": a.source_path,
+            "start": [round(v, 4) for v in a.start_centroid],
+            "goal": [round(v, 4) for v in a.goal],
+            "robot_radius_m": FOOTBOT_RADIUS,
+            "astar": {"length_m": round(astar.length, 4), "resolution_m": resolution,
+                      "points": _pts(astar)},
+            "geodesic": {"length_m": round(geo.length, 4), "points": _pts(geo)},
+        }
+        print(json.dumps(doc))
+        return 0
+    print(f"arena {a.name} ({a.source_path}); start centroid ({a.start_centroid[0]:.3f}, "
+          f"{a.start_centroid[1]:.3f}) -> goal ({a.goal[0]:.3f}, {a.goal[1]:.3f}); "
+          f"robot radius {FOOTBOT_RADIUS:.3f} m")
+    for label, p in ((f"A* (grid {resolution:g} m)", astar), ("geodesic", geo)):
+        print(f"{label}: {p.length:.3f} m, {len(p.points)} points")
+        print("  " + " ".join(f"({x:.3f}, {y:.3f})" for x, y in p.points))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m runtime.arena_cmd {show,path} ...`` (the fsmlang CLI wires these itself)."""
+    ap = argparse.ArgumentParser(prog="python -m runtime.arena_cmd")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    sp = sub.add_parser("show", help="draw an arena to PNG")
+    sp.add_argument("arena")
+    sp.add_argument("out")
+    sp.add_argument("--no-paths", action="store_true")
+    sp.add_argument("--scale", type=float, default=100)
+    pp = sub.add_parser("path", help="A* and geodesic start-to-goal paths")
+    pp.add_argument("arena")
+    pp.add_argument("--json", action="store_true")
+    pp.add_argument("--resolution", type=float, default=0.05)
+    args = ap.parse_args(argv)
+    if args.cmd == "show":
+        return show(args.arena, args.out, with_paths=not args.no_paths, scale=args.scale)
+    return path(args.arena, as_json=args.json, resolution=args.resolution)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

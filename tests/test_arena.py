@@ -1,0 +1,303 @@
+"""Arena files: the shipped arenas, the loader's errors, sampling, geometry helpers, pictures."""
+
+from __future__ import annotations
+
+import json
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+from PIL import Image
+
+from runtime import arena_cmd
+from runtime.arena import (
+    ARENAS_DIR,
+    DEFAULT_ARENA,
+    FOOTBOT_RADIUS,
+    PAPER_ASTAR_M,
+    Arena,
+    ArenaError,
+    arena_names,
+    load_arena,
+    parse_arena,
+)
+
+BAD_DIR = Path(__file__).parent / "arenas_bad"
+ARENA_FILES = sorted(ARENAS_DIR.glob("*.toml"))
+
+# fixture -> (expected field substring, expected message substring)
+BAD = {
+    "syntax_error": ("toml", "line 4"),
+    "missing_goal": ("goal", "missing"),
+    "unknown_key": ("nest.rectt", "unknown field"),
+    "unknown_top_key": ("robots", "unknown field"),
+    "mistyped_size": ("size[0]", "valid number"),
+    "short_size": ("size", "too few"),
+    "goal_in_table": ("nest.goal", "unknown field"),
+    "rect_and_polygon": ("nest", "exactly one"),
+    "self_intersecting": ("obstacle[1].polygon", "Self-intersection"),
+    "too_few_points": ("obstacle[0].polygon", "at least 3"),
+    "degenerate_polygon": ("obstacle[0].polygon", "at least 3 distinct"),
+    "obstacle_outside": ("obstacle[0].rect", "outside"),
+    "nest_outside": ("nest.rect", "outside"),
+    "start_outside": ("start.polygon", "outside"),
+    "start_overlap": ("start.rect", "overlaps obstacle[0]"),
+    "nest_start_overlap": ("nest.rect", "overlaps obstacle[0]"),
+    "bad_rect": ("start.rect", "x_max > x_min"),
+    "goal_in_obstacle": ("goal", "inside obstacle[0]"),
+    "goal_near_obstacle": ("goal", "closer than the foot-bot radius"),
+    "goal_near_wall": ("goal", "outer wall"),
+    "goal_outside": ("goal", "outside"),
+    "unreachable": ("goal", "unreachable"),
+    "narrow_gap": ("goal", "unreachable"),
+    "enclosed_goal": ("goal", "unreachable"),
+    "light_outside": ("light.position", "outside"),
+    "bad_intensity": ("light.intensity", "positive"),
+}
+
+SMALL = """
+name = "small"
+size = [8.0, 4.0]
+goal = [6.0, 2.0]
+
+[nest]
+rect = [0.5, 1.5, 1.5, 2.5]
+"""
+
+
+# --------------------------------------------------------------------------- shipped arenas
+
+
+def test_arena_names_match_files():
+    assert arena_names() == sorted(p.stem for p in ARENA_FILES)
+    assert set(arena_names()) == set(PAPER_ASTAR_M)
+    assert DEFAULT_ARENA in arena_names()
+
+
+@pytest.mark.parametrize("path", ARENA_FILES, ids=lambda p: p.stem)
+def test_shipped_arena_loads(path: Path):
+    a = load_arena(str(path))
+    assert a.name == path.stem
+    assert (a.width, a.height) == (8.0, 4.0)
+    assert a.description
+    assert a.source_path == str(path)
+    # reachable goal: the start centroid and the goal share a free-space component
+    free = a.free_space(FOOTBOT_RADIUS)
+    comp = [p for p in shapely.get_parts(free) if p.covers(shapely.Point(a.start_centroid))]
+    assert len(comp) == 1 and comp[0].covers(shapely.Point(a.goal))
+    # the light hangs over the nest, the start area lies in the nest
+    assert a.nest_contains(np.array([a.light_position]))[0]
+    assert a.nest_polygon.buffer(1e-9).covers(a.start_polygon)
+    assert a.light_intensity > 0
+
+
+@pytest.mark.parametrize("name", ["obstacle1", "complex2"])
+def test_corridors_let_a_swarm_through(name):
+    # every obstacle gap is at least ~0.5 m: the free space of a disc of radius 0.25 m still
+    # connects the start and the goal
+    a = load_arena(name)
+    free = a.free_space(0.25)
+    comp = [p for p in shapely.get_parts(free) if p.covers(shapely.Point(a.start_centroid))]
+    assert comp and comp[0].covers(shapely.Point(a.goal))
+
+
+def test_load_by_name_and_path_agree():
+    by_name = load_arena("obstacle2")
+    assert load_arena("obstacle2.toml") == by_name
+    assert load_arena(str(ARENAS_DIR / "obstacle2.toml")) == by_name
+    assert load_arena(ARENAS_DIR / "obstacle2.toml") == by_name
+
+
+def test_unknown_arena_lists_known_ones():
+    with pytest.raises(ArenaError) as ei:
+        load_arena("no_such_arena")
+    assert "no such arena" in ei.value.message
+    assert DEFAULT_ARENA in ei.value.hint
+
+
+# --------------------------------------------------------------------------- bad files
+
+
+def test_every_bad_fixture_is_in_the_table():
+    assert sorted(p.stem for p in BAD_DIR.glob("*.toml")) == sorted(BAD)
+
+
+@pytest.mark.parametrize("stem", sorted(BAD))
+def test_bad_fixture_raises(stem):
+    path = BAD_DIR / f"{stem}.toml"
+    field, message = BAD[stem]
+    with pytest.raises(ArenaError) as ei:
+        load_arena(str(path))
+    e = ei.value
+    assert e.path == str(path)
+    assert field in e.field, (e.field, str(e))
+    assert message in e.message, str(e)
+    assert str(e).startswith(f"{path}: {e.field}: ")
+
+
+def test_arena_error_format_and_pickle():
+    e = ArenaError("a.toml", "obstacle[2].polygon", "polygon is not valid", "fix it")
+    assert str(e) == "a.toml: obstacle[2].polygon: polygon is not valid (fix it)"
+    assert str(ArenaError(None, "", "boom")) == "<arena>: boom"
+    e2 = pickle.loads(pickle.dumps(e))
+    assert (e2.path, e2.field, e2.message, e2.hint) == (e.path, e.field, e.message, e.hint)
+
+
+def test_parse_arena_string_and_polygons():
+    text = SMALL + """
+[start]
+polygon = [[0.6, 1.6], [1.4, 1.6], [1.4, 2.4], [0.6, 2.4], [0.6, 1.6]]   # closed: fine
+
+[[obstacle]]
+polygon = [[4, 0], [4, 3], [3.8, 3], [3.8, 0]]     # clockwise, integers: fine
+"""
+    a = parse_arena(text, "inline.toml")
+    assert len(a.start) == 4  # the repeated closing vertex was dropped
+    assert a.obstacles[0] and Arena.model_fields  # noqa: B015
+    assert shapely.Polygon(a.obstacles[0]).exterior.is_ccw
+    assert a.light_position == pytest.approx(a.nest_centroid)
+    assert a.light_intensity == 3.0
+
+
+# --------------------------------------------------------------------------- geometry helpers
+
+
+def test_edges_and_free_space():
+    a = load_arena("obstacle3")
+    e, oe = a.edges(), a.obstacle_edges()
+    assert e.dtype == np.float64 and e.shape[1] == 4 and oe.shape[1] == 4
+    assert len(e) == len(oe) + 4
+    assert not e.flags.writeable
+    # walls are the last four rows
+    assert {tuple(r) for r in e[-4:].tolist()} == {
+        (0.0, 0.0, 8.0, 0.0), (8.0, 0.0, 8.0, 4.0), (8.0, 4.0, 0.0, 4.0), (0.0, 4.0, 0.0, 0.0)}
+    # edge lengths add up to the obstacles' perimeter
+    lengths = np.hypot(oe[:, 2] - oe[:, 0], oe[:, 3] - oe[:, 1]).sum()
+    assert lengths == pytest.approx(a.obstacle_union().boundary.length)
+    assert a.free_space().area == pytest.approx(32.0 - a.obstacle_union().area)
+    assert a.free_space(0.1).area < a.free_space().area
+    assert a.free_space(0.1) is a.free_space(0.1)  # cached
+    assert load_arena("open1").obstacle_edges().shape == (0, 4)
+
+
+def test_nest_contains_is_vectorised():
+    a = load_arena("open1")
+    xy = np.array([a.nest_centroid, a.goal, (0.01, 0.01)])
+    assert a.nest_contains(xy).tolist() == [True, False, False]
+    assert a.nest_contains(np.zeros((3, 5, 2))).shape == (3, 5)
+
+
+def test_arena_is_hashable_and_pickles_without_cache():
+    a = load_arena("complex1")
+    a.free_space(FOOTBOT_RADIUS)
+    b = pickle.loads(pickle.dumps(a))
+    assert a == b and hash(a) == hash(b)
+    assert b.free_space(FOOTBOT_RADIUS).equals(a.free_space(FOOTBOT_RADIUS))
+    with pytest.raises(Exception):  # noqa: B017 - frozen
+        a.name = "x"  # type: ignore[misc]
+
+
+# --------------------------------------------------------------------------- sample_start
+
+
+def _check_discs(a: Arena, pts: np.ndarray, n: int, r: float):
+    assert pts.shape == (n, 2)
+    d = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
+    d[np.diag_indices(n)] = np.inf
+    assert d.min() >= 2 * r
+    discs = shapely.buffer(shapely.points(pts), r * (1 - 1e-6), quad_segs=8)
+    assert shapely.covers(a.start_polygon, discs).all()
+    union = a.obstacle_union()
+    if not union.is_empty:
+        assert not shapely.intersects(union, discs).any()
+    assert (pts >= r).all() and (pts[:, 0] <= a.width - r).all() and (pts[:, 1] <= a.height - r).all()
+
+
+@pytest.mark.parametrize("name", ["open1", "complex2"])
+def test_sample_start_100_robots(name):
+    a = load_arena(name)
+    pts = a.sample_start(100, FOOTBOT_RADIUS, np.random.default_rng(0))
+    _check_discs(a, pts, 100, FOOTBOT_RADIUS)
+    again = a.sample_start(100, FOOTBOT_RADIUS, np.random.default_rng(0))
+    assert np.array_equal(pts, again)
+
+
+def test_sample_start_dense_uses_lattice_and_fails_when_full():
+    # a 1 m x 1 m start area: random addition jams near 25 foot-bots, a lattice holds ~30
+    a = parse_arena(SMALL, "small.toml")
+    pts = a.sample_start(28, FOOTBOT_RADIUS, np.random.default_rng(3))
+    _check_discs(a, pts, 28, FOOTBOT_RADIUS)
+    with pytest.raises(ArenaError) as ei:
+        a.sample_start(60, FOOTBOT_RADIUS, np.random.default_rng(3))
+    assert ei.value.field == "start" and "cannot place 60" in ei.value.message
+    assert a.sample_start(0, FOOTBOT_RADIUS, np.random.default_rng(3)).shape == (0, 2)
+
+
+def test_sample_start_avoids_obstacles_in_polygon_start():
+    text = SMALL.replace('rect = [0.5, 1.5, 1.5, 2.5]', 'rect = [0.2, 0.2, 2.5, 3.8]') + """
+[start]
+polygon = [[0.2, 0.2], [2.5, 0.2], [2.5, 3.8], [1.5, 3.8], [1.5, 1.5], [0.2, 1.5]]
+[[obstacle]]
+rect = [0.2, 2.0, 1.2, 3.0]
+"""
+    a = parse_arena(text, "l.toml")
+    pts = a.sample_start(40, FOOTBOT_RADIUS, np.random.default_rng(1))
+    _check_discs(a, pts, 40, FOOTBOT_RADIUS)
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def test_show_writes_png_with_pink_goal(tmp_path):
+    out = tmp_path / "a.png"
+    assert arena_cmd.show("obstacle1", str(out)) == 0
+    a = load_arena("obstacle1")
+    img = Image.open(out).convert("RGB")
+    assert img.size == arena_cmd.image_size(a, 100)
+    assert img.size[0] >= 800 and img.size[1] >= 400
+    px, py = arena_cmd.world_to_pixel(a, a.goal, 100)
+    r, g, b = img.getpixel((round(px), round(py)))
+    assert r > 200 and b > 120 and g < 160, (r, g, b)
+    # the nest is light blue, an obstacle is grey
+    nx, ny = arena_cmd.world_to_pixel(a, (0.5, 1.0), 100)
+    assert img.getpixel((round(nx), round(ny))) == arena_cmd.NEST
+    ox, oy = arena_cmd.world_to_pixel(a, (4.0, 3.5), 100)
+    assert img.getpixel((round(ox), round(oy))) == arena_cmd.OBSTACLE
+
+
+def test_render_arena_scale():
+    a = load_arena("open2")
+    img = arena_cmd.render_arena(a, size_px_per_m=20)
+    assert img.size == arena_cmd.image_size(a, 20) and img.mode == "RGB"
+
+
+def test_show_reports_bad_arena(tmp_path, capsys):
+    out = tmp_path / "bad.png"
+    assert arena_cmd.show(str(BAD_DIR / "unreachable.toml"), str(out)) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "unreachable" in err
+    assert not out.exists()
+
+
+def test_path_command_json_and_text(capsys):
+    assert arena_cmd.path("complex1", as_json=True) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["arena"] == "complex1"
+    assert doc["geodesic"]["length_m"] <= doc["astar"]["length_m"]
+    assert doc["astar"]["points"][0] == pytest.approx(doc["start"])
+    assert doc["astar"]["points"][-1] == pytest.approx(doc["goal"])
+    assert arena_cmd.path("complex1") == 0
+    out = capsys.readouterr().out
+    assert "A* (grid 0.05 m):" in out and "geodesic:" in out
+    assert arena_cmd.path("nope") == 2
+    assert capsys.readouterr().err.startswith("error: ")
+
+
+def test_format_reference_in_docstring_is_a_valid_arena():
+    import runtime.arena as ra
+
+    block = ra.__doc__.split("::\n\n", 1)[1].split("\nPolygons are")[0]
+    a = parse_arena("\n".join(line[4:] for line in block.splitlines()), "<docstring>")
+    assert a.name == "obstacle1" and len(a.obstacles) == 2
