@@ -1,0 +1,81 @@
+"""`fsmlang bench`: how fast the runtime is, per swarm size.
+
+The paper's controller (``behaviors/subgoal.fsm``) runs in an open arena scaled to keep the
+paper's density (100 robots per 8 m x 4 m: both sides grow with sqrt(N / 100)), robots spread
+over the whole floor, with the camera at 1 m, range-and-bearing at 3 m with line of sight on and
+10 physics substeps. It reports robot-steps per second, the real-time factor (simulated seconds
+per wall second) and where the time goes. The first few ticks (numba compilation, caches) are
+run before the clock starts.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+from runtime.arena import arena_from_dict
+
+WARMUP_TICKS = 5
+DEFAULT_BEHAVIOR = Path(__file__).resolve().parent.parent / "behaviors" / "subgoal.fsm"
+
+
+def scaled_arena(n: int):
+    k = math.sqrt(n / 100.0)
+    w, h = 8.0 * k, 4.0 * k
+    return arena_from_dict({
+        "name": f"bench{n}",
+        "description": f"open, {w:.1f} m x {h:.1f} m: the paper's density for {n} robots",
+        "size": [w, h],
+        "goal": [w - 0.5, h / 2],
+        "nest": {"rect": [0.2, 0.2, min(2.2, w / 3), h - 0.2]},
+        "light": {"position": [1.2, h / 2], "intensity": 3.0},
+        "start": {"rect": [0.2, 0.2, w - 0.2, h - 0.2]},
+    })
+
+
+def bench_one(graph, n: int, ticks: int) -> dict:
+    from runtime.simulate import simulate
+    from runtime.world import WorldConfig
+
+    arena = scaled_arena(n)
+    config = WorldConfig(camera_range=1.0, rab_range=3.0, line_of_sight=True, substeps=10)
+    simulate(graph, arena, n, seed=1, max_ticks=WARMUP_TICKS, config=config, stop_when_formed=False)
+    started = time.perf_counter()
+    result = simulate(graph, arena, n, seed=1, max_ticks=ticks, config=config, stop_when_formed=False)
+    wall = time.perf_counter() - started
+    simulated = result.ticks * config.tick
+    return {
+        "robots": n,
+        "ticks": result.ticks,
+        "wall_seconds": round(wall, 3),
+        "robot_steps_per_second": round(n * result.ticks / wall),
+        "real_time_factor": round(simulated / wall, 2),
+        "ms_per_tick": {k: round(1000 * v / result.ticks, 3) for k, v in result.timings.items()},
+    }
+
+
+def run_bench(args) -> int:
+    from fsmlang.cli import load_graph
+
+    graph = load_graph(args.behavior or str(DEFAULT_BEHAVIOR))
+    if graph is None:
+        return 1
+    sizes = [int(x) for x in str(args.robots).split(",") if x.strip()]
+    rows = []
+    for n in sizes:
+        print(f"bench: {n} robots x {args.ticks} ticks ...", file=sys.stderr)
+        rows.append(bench_one(graph, n, args.ticks))
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    phases = sorted({k for r in rows for k in r["ms_per_tick"]})
+    head = f"{'robots':>7} {'steps/s':>10} {'x real time':>11}  " + " ".join(f"{p:>13}" for p in phases)
+    print(f"behaviour {graph.name}; camera 1 m, range-and-bearing 3 m, line of sight on, 10 substeps")
+    print(head + "   (ms per tick)")
+    for r in rows:
+        print(f"{r['robots']:>7} {r['robot_steps_per_second']:>10,} {r['real_time_factor']:>11.2f}  "
+              + " ".join(f"{r['ms_per_tick'].get(p, 0):>13.3f}" for p in phases))
+    return 0

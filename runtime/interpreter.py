@@ -1,0 +1,386 @@
+"""The interpreter: a StateGraph compiled into a program run over numpy arrays of all robots.
+
+Each expression of the graph is compiled once into a closure. Per tick the program groups the
+robots by state and evaluates that state's guards, actions, LED and motion over the group at
+once: no per-robot Python in the loop. Sensor queries and motion primitives
+(``runtime.primitives``) are computed for the whole swarm and indexed, so one query shared by
+several guards costs one evaluation per tick (cached by call site when its arguments cannot
+change within the tick).
+
+Semantics of one control step, for every robot (ARGoS's ControlStep):
+1. the transitions leaving its state are tried in declared order; the first whose guard holds
+   fires: the source's ``on exit`` actions, the transition's actions, then the state changes
+   (``time_in_state`` restarts) and the target's ``on entry`` actions run;
+2. the ``on tick`` actions of the state it is now in run;
+3. its LED and motion are those of that state; motion goes through the wheel-turning mechanism;
+4. message fields are encoded into the bytes it broadcasts (values saturate to the field's range).
+A robot that has failed does nothing: LED off, wheels still, nothing sent.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fsmlang import catalogue, model as m, palette
+from runtime import primitives
+from runtime.steering import wheel_speeds
+
+FLOAT_TYPES = ("quantity",)
+
+
+def _target_mask(names) -> int:
+    mask = 0
+    for name in names:
+        mask |= 1 << palette.TARGET_INDEX[name]
+    return mask
+
+
+def _dtype(type_name: str):
+    if type_name == "bool":
+        return np.bool_
+    if type_name in ("colour",):
+        return np.int16
+    if type_name == "target":
+        return np.int64
+    return np.float64
+
+
+# Primitives whose value changes within a control step (they are never cached).
+_LIVE = {"time_in_state", "ticks_in_state"}
+
+
+def _uses_state(e) -> bool:
+    """Whether an expression reads something an action may change during the tick."""
+    if isinstance(e, m.Ref):
+        return e.scope in ("var", "field")
+    if isinstance(e, m.Call):
+        return e.name in _LIVE or any(_uses_state(a) for a in e.args.values())
+    if isinstance(e, m.Unary):
+        return _uses_state(e.operand)
+    if isinstance(e, m.Binary):
+        return _uses_state(e.left) or _uses_state(e.right)
+    if isinstance(e, m.Cond):
+        return _uses_state(e.condition) or _uses_state(e.then) or _uses_state(e.otherwise)
+    return False
+
+
+@dataclass
+class CompiledState:
+    index: int
+    state: m.State
+    led: object
+    motion: object
+    on_entry: object
+    on_exit: object
+    on_tick: object
+    transitions: list  # (transition index, guard fn or None)
+
+
+class Program:
+    """A behaviour ready to run for ``n`` robots."""
+
+    def __init__(self, graph: m.StateGraph, params: dict[str, float | bool] | None = None):
+        self.graph = graph
+        self.params = {p.name: p.default for p in graph.params}
+        self.params.update(params or {})
+        self.state_names = [s.name for s in graph.states]
+        self.state_index = {name: i for i, name in enumerate(self.state_names)}
+        self.path_states = np.array([s.path for s in graph.states], dtype=bool)
+        self.idle_states = np.array([s.idle for s in graph.states], dtype=bool)
+        self.terminal_states = np.array([s.terminal for s in graph.states], dtype=bool)
+        self.labels = [t.label for t in graph.transitions]
+        self.fields = {f.name: f for f in (graph.message.fields if graph.message else ())}
+        self.message_size = graph.message.size if graph.message else 0
+        self.steering = {name: float(self.params.get(name, spec[1]))
+                         for name, spec in catalogue.ROBOT_PARAMETERS.items()}
+        self.states = [self._compile_state(i, s) for i, s in enumerate(graph.states)]
+        for t_index, tr in enumerate(graph.transitions):
+            guard = None if tr.guard is None else self._expr(tr.guard)
+            actions = self._actions(tr.actions)
+            for src in tr.sources:
+                self.states[self.state_index[src]].transitions.append((t_index, guard, actions))
+
+    # ---- compilation -------------------------------------------------------------------------
+    def _compile_state(self, i: int, s: m.State) -> CompiledState:
+        return CompiledState(
+            index=i, state=s, led=self._expr(s.led),
+            motion=None if s.motion is None else self._expr(s.motion),
+            on_entry=self._actions(s.on_entry), on_exit=self._actions(s.on_exit),
+            on_tick=self._actions(s.on_tick), transitions=[])
+
+    def _expr(self, e, message: bool = False):
+        """Compile ``e``. Robot mode: fn(run, idx) -> values for robots ``idx``.
+        Message mode: fn(run) -> values for every received message of this tick."""
+        if isinstance(e, m.Const):
+            if e.type == "colour":
+                value = palette.COLOUR_INDEX[e.targets[0]]
+            elif e.type == "target":
+                value = _target_mask(e.targets)
+            else:
+                value = e.value
+            return (lambda run: value) if message else (lambda run, idx: value)
+        if isinstance(e, m.Ref):
+            name = e.name
+            if e.scope == "param":
+                return (lambda run: run.params[name]) if message else (lambda run, idx: run.params[name])
+            if e.scope == "received":
+                return lambda run: run.received(name)
+            table = "vars" if e.scope == "var" else "fields"
+            if message:
+                return lambda run: getattr(run, table)[name][run.percepts.msg_receiver]
+            return lambda run, idx: getattr(run, table)[name][idx]
+        if isinstance(e, m.Call):
+            return self._call(e, message)
+        if isinstance(e, m.Unary):
+            inner = self._expr(e.operand, message)
+            op = np.logical_not if e.op == "not" else np.negative
+            if message:
+                return lambda run: op(inner(run))
+            return lambda run, idx: op(inner(run, idx))
+        if isinstance(e, m.Binary):
+            return self._binary(e, message)
+        if isinstance(e, m.Cond):
+            c, a, b = (self._expr(x, message) for x in (e.condition, e.then, e.otherwise))
+            vector = e.type == "vector"
+
+            def choose(cv, av, bv):
+                cv = np.asarray(cv)
+                return np.where(cv[:, None] if vector and cv.ndim else cv, av, bv)
+
+            if message:
+                return lambda run: choose(c(run), a(run), b(run))
+            return lambda run, idx: choose(c(run, idx), a(run, idx), b(run, idx))
+        raise TypeError(type(e))
+
+    def _binary(self, e: m.Binary, message: bool):
+        left, right = self._expr(e.left, message), self._expr(e.right, message)
+        ops = {
+            "+": np.add, "-": np.subtract, "*": np.multiply, "/": _divide,
+            "==": np.equal, "!=": np.not_equal, "<": np.less, "<=": np.less_equal,
+            ">": np.greater, ">=": np.greater_equal, "and": np.logical_and, "or": np.logical_or,
+            "|": np.bitwise_or,
+        }
+        op = ops[e.op]
+        if e.type == "vector" and e.op in ("*", "/"):
+            base = op
+
+            def op(a, b):  # a scalar weight per robot multiplies its (x, y)
+                a = np.asarray(a)
+                b = np.asarray(b)
+                if a.ndim == 1:
+                    a = a[:, None]
+                if b.ndim == 1:
+                    b = b[:, None]
+                return base(a, b)
+
+        if message:
+            return lambda run: op(left(run), right(run))
+        return lambda run, idx: op(left(run, idx), right(run, idx))
+
+    def _call(self, e: m.Call, message: bool):
+        spec = catalogue.PRIMITIVES[e.name]
+        impl = primitives.IMPLEMENTATIONS[e.name]
+        arg_fns = {}
+        for arg in spec.args:
+            if arg.name not in e.args:
+                continue
+            if arg.type in ("pred", "field"):
+                arg_fns[arg.name] = self._expr(e.args[arg.name], message=True)
+            else:
+                arg_fns[arg.name] = self._expr(e.args[arg.name])
+        cacheable = e.name not in _LIVE and not any(_uses_state(a) for a in e.args.values())
+        site = e.site
+        stream = {"stream": site} if e.name in ("chance", "uniform", "wander") else {}
+        pred_args = {a.name for a in spec.args if a.type in ("pred", "field")}
+
+        def whole(run):
+            if cacheable and site in run.cache:
+                return run.cache[site]
+            kwargs = {}
+            for name, fn in arg_fns.items():
+                kwargs[name] = fn(run) if name in pred_args else fn(run, run.everyone)
+            value = impl(run.ctx, **kwargs, **stream)
+            if cacheable:
+                run.cache[site] = value
+            return value
+
+        if message:
+            return lambda run: whole(run)[run.percepts.msg_receiver]
+        return lambda run, idx: whole(run)[idx]
+
+    def _actions(self, actions):
+        compiled = [self._action(a) for a in actions]
+        if not compiled:
+            return None
+
+        def run_all(run, idx):
+            for fn in compiled:
+                fn(run, idx)
+
+        return run_all
+
+    def _action(self, a):
+        if isinstance(a, m.If):
+            cond = self._expr(a.condition)
+            then, otherwise = self._actions(a.then), self._actions(a.otherwise)
+
+            def run_if(run, idx):
+                c = np.broadcast_to(np.asarray(cond(run, idx), dtype=bool), idx.shape)
+                if then is not None and c.any():
+                    then(run, idx[c])
+                if otherwise is not None and not c.all():
+                    otherwise(run, idx[~c])
+
+            return run_if
+        value = self._expr(a.value)
+        table, name, op = ("vars" if a.scope == "var" else "fields"), a.target, a.op
+
+        def assign(run, idx):
+            if idx.size == 0:
+                return
+            store = getattr(run, table)[name]
+            v = value(run, idx)
+            if op == "=":
+                store[idx] = v
+            elif op == "+=":
+                store[idx] = store[idx] + v
+            else:
+                store[idx] = store[idx] - v
+
+        return assign
+
+    # ---- running -----------------------------------------------------------------------------
+    def start(self, n: int, seed: int, ctx) -> Run:
+        return Run(self, n, seed, ctx)
+
+
+def _divide(a, b):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.divide(a, b)
+
+
+class Run:
+    """The per-robot state of one program over one swarm, advanced one control step at a time."""
+
+    def __init__(self, program: Program, n: int, seed: int, ctx):
+        self.program = program
+        self.n = n
+        self.seed = seed
+        self.ctx = ctx
+        self.params = program.params
+        self.everyone = np.arange(n)
+        self.state = np.full(n, program.state_index[program.graph.initial_state.name], dtype=np.int16)
+        self.entered_tick = np.zeros(n, dtype=np.int64)
+        self.tick = 0
+        self.cache: dict = {}
+        self.percepts = None
+        self._received: dict = {}
+        self.vars = {}
+        self.fields = {name: np.zeros(n, dtype=_dtype(f.type)) for name, f in program.fields.items()}
+        self.mechanism = np.zeros(n, dtype=np.int8)
+        self.transition_counts = np.zeros(len(program.labels), dtype=np.int64)
+        self.fired = np.full(n, -1, dtype=np.int16)  # transition fired this tick, -1 none
+        for v in program.graph.variables:
+            init = program._expr(v.initial)(self, self.everyone)
+            self.vars[v.name] = np.full(n, init, dtype=_dtype(v.type))
+
+    def received(self, name: str) -> np.ndarray:
+        """A field's value in every message received this tick (SI units)."""
+        if name not in self._received:
+            f = self.program.fields[name]
+            data = self.percepts.msg_data
+            if f.encoding == "u16":
+                counts = (data[:, f.offset].astype(np.int64) << 8) | data[:, f.offset + 1]
+            else:
+                counts = data[:, f.offset].astype(np.int64)
+            self._received[name] = counts != 0 if f.encoding == "flag" else counts * f.scale
+        return self._received[name]
+
+    def payload(self) -> np.ndarray:
+        out = np.zeros((self.n, self.program.message_size), dtype=np.uint8)
+        for name, f in self.program.fields.items():
+            values = self.fields[name]
+            if f.encoding == "flag":
+                counts = values.astype(np.int64) != 0
+            else:
+                counts = np.clip(np.rint(np.asarray(values, dtype=np.float64) / f.scale), 0, f.max_count)
+            counts = counts.astype(np.int64)
+            if f.encoding == "u16":
+                out[:, f.offset] = counts >> 8
+                out[:, f.offset + 1] = counts & 0xFF
+            else:
+                out[:, f.offset] = counts
+        return out
+
+    def step(self, percepts, alive: np.ndarray):
+        """One control step on this tick's percepts: returns (wheels (N,2), leds (N,), payload)."""
+        self.percepts = percepts
+        self.cache.clear()
+        self._received.clear()
+        self.ctx.percepts = percepts
+        self.ctx.tick = self.tick
+        self.ctx.time_in_state = (self.tick - self.entered_tick) * self.ctx.config.tick
+        self.ctx.ticks_in_state = (self.tick - self.entered_tick).astype(np.float64)
+        program = self.program
+        self.fired[:] = -1
+        groups = [np.flatnonzero((self.state == s.index) & alive) for s in program.states]
+        for cs, idx in zip(program.states, groups, strict=True):
+            remaining = idx
+            for t_index, guard, actions in cs.transitions:
+                if remaining.size == 0:
+                    break
+                if guard is None:
+                    fire = remaining
+                else:
+                    g = np.broadcast_to(np.asarray(guard(self, remaining), dtype=bool), remaining.shape)
+                    fire = remaining[g]
+                    remaining = remaining[~g]
+                    if fire.size == 0:
+                        continue
+                if guard is None:
+                    remaining = remaining[:0]
+                self._fire(cs, t_index, actions, fire)
+        states_now = self.state
+        for cs in program.states:
+            idx = np.flatnonzero((states_now == cs.index) & alive)
+            if idx.size and cs.on_tick is not None:
+                cs.on_tick(self, idx)
+        leds = np.full(self.n, palette.OFF, dtype=np.int16)
+        vectors = np.zeros((self.n, 2))
+        for cs in program.states:
+            idx = np.flatnonzero((self.state == cs.index) & alive)
+            if idx.size == 0:
+                continue
+            leds[idx] = cs.led(self, idx)
+            if cs.motion is not None:
+                vectors[idx] = cs.motion(self, idx)
+        st = program.steering
+        wheels = wheel_speeds(vectors, self.mechanism, st["hard_turn_angle"], st["soft_turn_angle"],
+                              st["no_turn_angle"], st["max_speed"])
+        wheels[~alive] = 0.0
+        payload = self.payload()
+        payload[~alive] = 0
+        self.tick += 1
+        return wheels, leds, payload
+
+    def _fire(self, source: CompiledState, t_index: int, actions, idx: np.ndarray):
+        program = self.program
+        target = program.states[program.state_index[program.graph.transitions[t_index].target]]
+        if source.on_exit is not None:
+            source.on_exit(self, idx)
+        if actions is not None:
+            actions(self, idx)
+        self.state[idx] = target.index
+        self.entered_tick[idx] = self.tick
+        self.ctx.time_in_state[idx] = 0.0
+        self.ctx.ticks_in_state[idx] = 0.0
+        if target.on_entry is not None:
+            target.on_entry(self, idx)
+        self.transition_counts[t_index] += idx.size
+        self.fired[idx] = t_index
+
+
+__all__ = ["Program", "Run", "math"]

@@ -1,0 +1,100 @@
+"""The paper's metrics, defined once (the README repeats these definitions).
+
+* **path**: the shortest chain nest -> path robots -> goal in which each link is at most the
+  camera's range (the visual range, 1 m) and has line of sight (no obstacle between). Path
+  robots are the alive robots in states marked ``path``. The nest end is the nest beacon (the
+  nest's centroid, where the camera sees the nest); the goal end is the goal marker.
+* **path length**: that chain's polyline length, in metres.
+* **formed / formation tick**: the path exists at every tick from the formation tick on for
+  ``hold_ticks`` ticks (5 s by default); the formation tick is the first tick of that streak.
+* **active robot-seconds**: the sum over ticks of the alive robots in states not marked ``idle``,
+  times the tick length. **engaged robots**: robots that were ever in a ``path`` state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+
+def chain(points: np.ndarray, nest: tuple[float, float], goal: tuple[float, float], link_range: float,
+          obstacles) -> tuple[float, list[tuple[float, float]]] | None:
+    """Shortest nest -> points -> goal chain with links <= ``link_range`` and line of sight."""
+    nodes = np.vstack([np.asarray(nest, float)[None], np.asarray(points, float).reshape(-1, 2),
+                       np.asarray(goal, float)[None]])
+    k = len(nodes)
+    i, j = np.triu_indices(k, 1)
+    d = np.hypot(*(nodes[i] - nodes[j]).T)
+    near = d <= link_range
+    i, j, d = i[near], j[near], d[near]
+    if obstacles is not None and not obstacles.is_empty and len(i):
+        lines = shapely.linestrings(np.stack([nodes[i], nodes[j]], axis=1))
+        clear = ~shapely.intersects(lines, obstacles)
+        i, j, d = i[clear], j[clear], d[clear]
+    if not len(i):
+        return None
+    graph = csr_matrix((d, (i, j)), shape=(k, k))
+    dist, pred = dijkstra(graph, directed=False, indices=0, return_predecessors=True)
+    if not np.isfinite(dist[k - 1]):
+        return None
+    route, at = [], k - 1
+    while at >= 0:
+        route.append(tuple(float(c) for c in nodes[at]))
+        at = pred[at]
+    return float(dist[k - 1]), route[::-1]
+
+
+@dataclass
+class Metrics:
+    """Accumulates the run's metrics tick by tick."""
+
+    n: int
+    tick_seconds: float
+    link_range: float
+    nest: tuple[float, float]
+    goal: tuple[float, float]
+    obstacles: object
+    hold_ticks: int = 50
+    active_ticks: int = 0
+    streak_start: int | None = None
+    formation_tick: int | None = None
+    path_length: float | None = None
+    path: list = field(default_factory=list)
+    ever_path: np.ndarray | None = None
+
+    def __post_init__(self):
+        self.ever_path = np.zeros(self.n, dtype=bool)
+
+    def update(self, tick: int, positions: np.ndarray, on_path: np.ndarray, active: np.ndarray) -> None:
+        self.active_ticks += int(active.sum())
+        self.ever_path |= on_path
+        if not on_path.any():
+            found = None
+        else:
+            found = chain(positions[on_path], self.nest, self.goal, self.link_range, self.obstacles)
+        if found is None:
+            if self.formation_tick is None:
+                self.streak_start = None
+            return
+        if self.streak_start is None:
+            self.streak_start = tick
+        if self.formation_tick is None:
+            self.path_length, self.path = found
+            if tick - self.streak_start + 1 >= self.hold_ticks:
+                self.formation_tick = self.streak_start
+
+    @property
+    def formed(self) -> bool:
+        return self.formation_tick is not None
+
+    @property
+    def active_robot_seconds(self) -> float:
+        return self.active_ticks * self.tick_seconds
+
+    @property
+    def engaged_robots(self) -> int:
+        return int(self.ever_path.sum())

@@ -1,0 +1,113 @@
+"""One trial: a behaviour, an arena and a swarm, run tick by tick until the path forms and holds
+(or every robot is terminal, or the time cap).
+
+``simulate(...)`` returns a ``Result`` whose ``summary()`` is the JSON that
+``fsmlang simulate --json`` prints; ``--trace`` keeps every tick (``runtime.trace``).
+"""
+
+from __future__ import annotations
+
+import time as wallclock
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fsmlang import model as m, palette
+from runtime import primitives
+from runtime.arena import Arena
+from runtime.interpreter import Program
+from runtime.metrics import Metrics
+from runtime.sensors import nest_beacon
+from runtime.trace import TraceWriter
+from runtime.world import World, WorldConfig
+
+
+@dataclass
+class Result:
+    behavior: str
+    arena: str
+    robots: int
+    seed: int
+    ticks: int
+    metrics: Metrics
+    state_names: list[str]
+    labels: list[str]
+    final_states: np.ndarray
+    transition_counts: np.ndarray
+    wall_seconds: float
+    params: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        mt = self.metrics
+        counts = np.bincount(self.final_states, minlength=len(self.state_names))
+        return {
+            "behavior": self.behavior,
+            "arena": self.arena,
+            "robots": self.robots,
+            "seed": self.seed,
+            "ticks": self.ticks,
+            "formed": mt.formed,
+            "formation_tick": mt.formation_tick,
+            "path_length_m": mt.path_length if mt.formed else None,
+            "path": [list(p) for p in mt.path] if mt.formed else [],
+            "active_robot_seconds": round(mt.active_robot_seconds, 3),
+            "engaged_robots": mt.engaged_robots,
+            "state_counts": {name: int(c) for name, c in zip(self.state_names, counts, strict=True)},
+            "transition_counts": {lb: int(c) for lb, c in zip(self.labels, self.transition_counts, strict=True)},
+            "wall_seconds": round(self.wall_seconds, 3),
+        }
+
+
+def failure_schedule(n: int, fraction: float, start: int, end: int, seed: int) -> dict[int, np.ndarray]:
+    """Robots that fail and when: ``fraction`` of the swarm, at uniform ticks in [start, end)."""
+    rng = np.random.default_rng([seed, 0xFA11])
+    k = int(round(fraction * n))
+    robots = rng.choice(n, size=k, replace=False)
+    ticks = rng.integers(start, max(end, start + 1), size=k)
+    schedule: dict[int, list] = {}
+    for r, t in zip(robots, ticks, strict=True):
+        schedule.setdefault(int(t), []).append(int(r))
+    return {t: np.array(r) for t, r in schedule.items()}
+
+
+def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_ticks: int = 30000,
+             params: dict | None = None, config: WorldConfig | None = None, trace: TraceWriter | None = None,
+             progress=None, stop_when_formed: bool = True, failures: dict[int, np.ndarray] | None = None,
+             hold_ticks: int = 50) -> Result:
+    started = wallclock.perf_counter()
+    config = config or WorldConfig()
+    program = Program(graph, params)
+    world = World(arena, robots, seed=seed, config=config)
+    ctx = primitives.Context(percepts=None, tick=0, seed=seed, n=robots, config=config,
+                             go_straight_angle=program.steering["go_straight_angle"],
+                             diffusion_delta=program.steering["diffusion_delta"])
+    run = program.start(robots, seed, ctx)
+    metrics = Metrics(robots, config.tick, config.camera_range, nest_beacon(arena), tuple(arena.goal),
+                      arena.obstacle_union(), hold_ticks=hold_ticks)
+    percepts = world.sense(np.full(robots, palette.OFF), run.payload())
+    interpreter_time = 0.0
+    tick = 0
+    for tick in range(max_ticks):
+        if failures and tick in failures:
+            world.fail(failures[tick])
+        t0 = wallclock.perf_counter()
+        wheels, leds, payload = run.step(percepts, world.alive)
+        interpreter_time += wallclock.perf_counter() - t0
+        on_path = program.path_states[run.state] & world.alive
+        active = ~program.idle_states[run.state] & world.alive
+        metrics.update(tick, world.position, on_path, active)
+        if trace is not None:
+            trace.record(tick, world.position, world.heading, run.state, leds, world.alive, run.fired)
+        if progress is not None:
+            progress(tick)
+        if stop_when_formed and metrics.formed:
+            break
+        if program.terminal_states[run.state[world.alive]].all() and world.alive.any():
+            break
+        percepts = world.step(wheels, leds, payload)
+    timings = dict(world.timings, interpreter=interpreter_time)
+    return Result(behavior=graph.name, arena=arena.name, robots=robots, seed=seed, ticks=tick + 1,
+                  metrics=metrics, state_names=program.state_names, labels=program.labels,
+                  final_states=run.state.astype(np.int64), transition_counts=run.transition_counts,
+                  wall_seconds=wallclock.perf_counter() - started, params=program.params, timings=timings)

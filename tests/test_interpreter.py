@@ -1,0 +1,194 @@
+"""Interpreter semantics on tiny behaviours and hand-built percepts."""
+
+import numpy as np
+import pytest
+
+from fsmlang import palette
+from fsmlang.builder import load
+from runtime import primitives
+from runtime.interpreter import Program
+from runtime.sensors import Percepts
+
+
+def program(src: str, params=None) -> Program:
+    compiled = load("t.fsm", 'behavior t "test"\n' + src)
+    errors = [d for d in compiled.diagnostics if d.severity == "error"]
+    assert not errors, errors
+    return Program(compiled.graph, params)
+
+
+def start(prog: Program, n: int, seed: int = 1):
+    ctx = primitives.Context(percepts=None, tick=0, seed=seed, n=n)
+    return prog.start(n, seed, ctx)
+
+
+def quiet(n: int, **kw) -> Percepts:
+    return Percepts.build(n, **kw)
+
+
+ALIVE = np.ones(3, dtype=bool)
+
+
+def test_first_true_transition_in_declared_order_fires():
+    prog = program("""
+        state A initial { led black }
+        state B terminal { led red }
+        state C terminal { led blue }
+        transition x: A -> C when id >= 1
+        transition y: A -> B
+    """)
+    run = start(prog, 3)
+    run.step(quiet(3), ALIVE)
+    assert [prog.state_names[s] for s in run.state] == ["B", "C", "C"]
+    assert run.transition_counts.tolist() == [2, 1]
+
+
+def test_exit_then_transition_then_entry_actions():
+    prog = program("""
+        var log = 0
+        state A initial { led black on exit { log = log * 10 + 1 } }
+        state B { led red on entry { log = log * 10 + 3 } on tick { log = log * 10 + 4 } }
+        transition go: A -> B then { log = log * 10 + 2 }
+        transition back: B -> A when false
+    """)
+    run = start(prog, 3)
+    run.step(quiet(3), ALIVE)
+    # exit (1), transition (2), entry (3), then the new state's on-tick (4)
+    assert run.vars["log"].tolist() == [1234, 1234, 1234]
+
+
+def test_time_in_state_counts_ticks_of_0_1_s():
+    prog = program("""
+        state A initial { led black }
+        state B terminal { led red }
+        transition wait: A -> B when time_in_state > 0.5s
+    """)
+    run = start(prog, 1)
+    fired_at = None
+    for tick in range(20):
+        run.step(quiet(1), np.ones(1, bool))
+        if run.state[0] == 1 and fired_at is None:
+            fired_at = tick
+    assert fired_at == 6  # time_in_state at tick t is 0.1 t s; 0.6 s > 0.5 s first at t = 6
+
+
+def test_variables_are_per_robot_and_keep_units():
+    prog = program("""
+        param step = 1s
+        var budget: duration = 2s
+        state A initial { led black }
+        state B { led red }
+        transition grow: A -> B when id == 1 then { budget += step }
+        transition back: B -> A when false
+    """)
+    run = start(prog, 3)
+    run.step(quiet(3), ALIVE)
+    assert run.vars["budget"].tolist() == [2.0, 3.0, 2.0]
+
+
+def test_parameter_override_changes_behaviour():
+    src = """
+        param limit = 0.3s
+        state A initial { led black }
+        state B terminal { led red }
+        transition t: A -> B when time_in_state >= limit
+    """
+    for limit, ticks in ((0.3, 3), (0.7, 7)):
+        run = start(program(src, {"limit": limit}), 1)
+        n = 0
+        while run.state[0] == 0:
+            run.step(quiet(1), np.ones(1, bool))
+            n += 1
+        assert n == ticks + 1
+
+
+MESSAGE = """
+    message Data[10] {
+      explore_time: u16 in ticks @ 0
+      robot_id: u16 @ 5
+      terminate: flag @ 7
+      level: u8 @ 2
+    }
+"""
+
+
+def test_message_fields_encode_big_endian_with_their_unit():
+    prog = program(MESSAGE + """
+        state A initial {
+          led black
+          on tick { explore_time = 12.3s; robot_id = 300; terminate = true; level = (id + 1) * 999 }
+        }
+        transition t: A -> A when received.any(terminate and robot_id == 1 and explore_time > 1s and level > 0)
+    """)
+    run = start(prog, 2)
+    run.step(quiet(2), np.ones(2, bool))
+    out = run.payload()
+    assert out[0, 0:2].tolist() == [0, 123]  # 12.3 s = 123 ticks
+    assert out[0, 5:7].tolist() == [1, 44]  # 300 = 0x012C
+    assert out[0, 7] == 1
+    assert out[0, 2] == 255  # saturates to the u8 range
+
+
+def test_received_fields_decode_and_predicates_see_the_receiver():
+    prog = program(MESSAGE + """
+        var heard: duration = 0s
+        state A initial {
+          led black
+          on tick {
+            robot_id = id
+            explore_time = 1s
+            terminate = false
+            level = 0
+            heard = received.value(explore_time, where: robot_id == id + 1)
+          }
+        }
+        transition t: A -> A when received.any(terminate)
+    """)
+    run = start(prog, 2)
+    # robot 0 hears robot 1 (id 1, 7.5 s); robot 1 hears robot 0 (id 0, 2 s)
+    msgs = [(0, 1, 0.5, 0.0, [0, 75, 0, 0, 0, 0, 1]), (1, 0, 0.5, 0.0, [0, 20, 0, 0, 0, 0, 0])]
+    run.step(quiet(2, messages=msgs), np.ones(2, bool))
+    assert run.vars["heard"].tolist() == [7.5, 0.0]  # only robot 0's sender has id receiver+1
+
+
+def test_conditional_led_and_failed_robots_stay_dark():
+    prog = program("""
+        state A initial { led if id == 0 then red else blue  move forward }
+        transition t: A -> A when false
+    """)
+    run = start(prog, 3)
+    alive = np.array([True, True, False])
+    wheels, leds, payload = run.step(quiet(3), alive)
+    assert leds.tolist() == [palette.COLOUR_INDEX["red"], palette.COLOUR_INDEX["blue"], palette.OFF]
+    assert wheels[2].tolist() == [0.0, 0.0]
+    assert wheels[0, 0] > 0 and wheels[0, 0] == pytest.approx(wheels[0, 1])
+
+
+def test_if_else_in_actions_splits_robots():
+    prog = program("""
+        var v = 0
+        state A initial { led black on tick { if id > 0 { v = 1 } else { v = 2 } } }
+        transition t: A -> A when false
+    """)
+    run = start(prog, 3)
+    run.step(quiet(3), ALIVE)
+    assert run.vars["v"].tolist() == [2, 1, 1]
+
+
+def test_target_variables_select_camera_blobs_per_robot():
+    prog = program("""
+        var anchor: target = goal
+        state A initial {
+          led black
+          on entry { anchor = goal }
+        }
+        state Seen terminal { led red }
+        transition pick: A -> A when id == 1 and time_in_state < 0.05s then { anchor = red }
+        transition see: A -> Seen when camera.sees(anchor, within: 50cm)
+    """)
+    run = start(prog, 2)
+    red = palette.TARGET_INDEX["red"]
+    blobs = [(0, red, 0.3, 0.0), (1, red, 0.3, 0.0)]
+    run.step(quiet(2, blobs=blobs), np.ones(2, bool))  # robot 1 now anchors on red
+    run.step(quiet(2, blobs=blobs), np.ones(2, bool))
+    assert [prog.state_names[s] for s in run.state] == ["A", "Seen"]
