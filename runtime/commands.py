@@ -72,6 +72,12 @@ def cmd_simulate(args) -> int:
     from runtime.trace import TraceWriter
     from runtime.world import WorldConfig
 
+    if getattr(args, "replay", None):
+        from runtime.replay import check_replay_target
+
+        problem = check_replay_target(args.replay)
+        if problem:
+            raise CommandError(problem)
     graph = _graph(args.behavior)
     arena = _load_arena(args.arena or DEFAULT_ARENA)
     params = parse_sets(graph, args.set)
@@ -91,15 +97,21 @@ def cmd_simulate(args) -> int:
     finally:
         bar.close()
     summary = result.summary()
-    if trace is not None and args.trace:
+    rc = 0
+    if trace is not None:
         meta = trace_meta(result, graph, arena, config)
-        trace.save(args.trace, meta)
-        print(f"wrote {args.trace}", file=sys.stderr)
+        if args.trace:
+            trace.save(args.trace, meta)
+            print(f"wrote {args.trace}", file=sys.stderr)
+        if args.replay:
+            from runtime.replay import replay_after_simulate
+
+            rc = replay_after_simulate(trace, meta, args)
     if args.json:
         print(json.dumps(summary))
     else:
         print(summary_table(summary))
-    return 0
+    return rc
 
 
 def trace_meta(result, graph, arena, config) -> dict:
@@ -182,6 +194,9 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--trace", metavar="FILE", help="write every tick to FILE (.npz, see runtime/trace.py)")
     p.add_argument("--trace-every", type=int, default=1, metavar="K", help="keep one tick in K in the trace")
+    from runtime.replay import add_replay_options, register as register_replay
+
+    add_replay_options(p, simulate=True)
     p.add_argument("--substeps", type=int, default=10, help="physics substeps per tick (ARGoS: 10)")
     p.add_argument("--rab-noise", type=float, default=0.0, metavar="M", help="range-and-bearing range noise (std, m)")
     p.add_argument("--rab-drop", type=float, default=0.0, metavar="P", help="packet drop probability")
@@ -191,6 +206,7 @@ def register(sub) -> None:
     p.add_argument("--fail-until", type=int, default=0, metavar="TICK", help="default: --max-ticks")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_guard(cmd_simulate))
+    register_replay(sub)
 
     p = sub.add_parser("arena", help="arenas: list, show (draw), path (A* and geodesic)")
     asub = p.add_subparsers(dest="arena_command", required=True, metavar="ARENA_COMMAND")

@@ -94,6 +94,7 @@ class Program:
         self.labels = [t.label for t in graph.transitions]
         self.fields = {f.name: f for f in (graph.message.fields if graph.message else ())}
         self.message_size = graph.message.size if graph.message else 0
+        self._var_types = {v.name: v.type for v in graph.variables}
         self.steering = {name: float(self.params.get(name, spec[1]))
                          for name, spec in catalogue.ROBOT_PARAMETERS.items()}
         self.states = [self._compile_state(i, s) for i, s in enumerate(graph.states)]
@@ -110,6 +111,19 @@ class Program:
             motion=None if s.motion is None else self._expr(s.motion),
             on_entry=self._actions(s.on_entry), on_exit=self._actions(s.on_exit),
             on_tick=self._actions(s.on_tick), transitions=[])
+
+    def _target(self, e, message: bool = False):
+        """Compile ``e`` where a camera target (a bit mask) is expected: a colour stands for the
+        target holding just that colour."""
+        if e.type != "colour":
+            return self._expr(e, message)
+        if isinstance(e, m.Const):
+            value = _target_mask(e.targets)
+            return (lambda run: value) if message else (lambda run, idx: value)
+        inner = self._expr(e, message)
+        if message:
+            return lambda run: np.left_shift(1, np.asarray(inner(run), dtype=np.int64))
+        return lambda run, idx: np.left_shift(1, np.asarray(inner(run, idx), dtype=np.int64))
 
     def _expr(self, e, message: bool = False):
         """Compile ``e``. Robot mode: fn(run, idx) -> values for robots ``idx``.
@@ -143,7 +157,8 @@ class Program:
         if isinstance(e, m.Binary):
             return self._binary(e, message)
         if isinstance(e, m.Cond):
-            c, a, b = (self._expr(x, message) for x in (e.condition, e.then, e.otherwise))
+            branch = self._target if e.type == "target" else self._expr
+            c, a, b = self._expr(e.condition, message), branch(e.then, message), branch(e.otherwise, message)
             vector = e.type == "vector"
 
             def choose(cv, av, bv):
@@ -156,7 +171,8 @@ class Program:
         raise TypeError(type(e))
 
     def _binary(self, e: m.Binary, message: bool):
-        left, right = self._expr(e.left, message), self._expr(e.right, message)
+        operand = self._target if e.op == "|" else self._expr
+        left, right = operand(e.left, message), operand(e.right, message)
         ops = {
             "+": np.add, "-": np.subtract, "*": np.multiply, "/": _divide,
             "==": np.equal, "!=": np.not_equal, "<": np.less, "<=": np.less_equal,
@@ -189,6 +205,8 @@ class Program:
                 continue
             if arg.type in ("pred", "field"):
                 arg_fns[arg.name] = self._expr(e.args[arg.name], message=True)
+            elif arg.type == "target":
+                arg_fns[arg.name] = self._target(e.args[arg.name])
             else:
                 arg_fns[arg.name] = self._expr(e.args[arg.name])
         cacheable = e.name not in _LIVE and not any(_uses_state(a) for a in e.args.values())
@@ -235,8 +253,9 @@ class Program:
                     otherwise(run, idx[~c])
 
             return run_if
-        value = self._expr(a.value)
         table, name, op = ("vars" if a.scope == "var" else "fields"), a.target, a.op
+        declared = self._var_types.get(name) if a.scope == "var" else None
+        value = self._target(a.value) if declared == "target" else self._expr(a.value)
 
         def assign(run, idx):
             if idx.size == 0:
@@ -284,7 +303,8 @@ class Run:
         self.transition_counts = np.zeros(len(program.labels), dtype=np.int64)
         self.fired = np.full(n, -1, dtype=np.int16)  # transition fired this tick, -1 none
         for v in program.graph.variables:
-            init = program._expr(v.initial)(self, self.everyone)
+            compile_ = program._target if v.type == "target" else program._expr
+            init = compile_(v.initial)(self, self.everyone)
             self.vars[v.name] = np.full(n, init, dtype=_dtype(v.type))
 
     def received(self, name: str) -> np.ndarray:

@@ -178,10 +178,7 @@ def test_if_else_in_actions_splits_robots():
 def test_target_variables_select_camera_blobs_per_robot():
     prog = program("""
         var anchor: target = goal
-        state A initial {
-          led black
-          on entry { anchor = goal }
-        }
+        state A initial { led black }
         state Seen terminal { led red }
         transition pick: A -> A when id == 1 and time_in_state < 0.05s then { anchor = red }
         transition see: A -> Seen when camera.sees(anchor, within: 50cm)

@@ -1,0 +1,425 @@
+"""The runtime side of ``fsmlang.catalogue``: every sensor query and motion primitive, over all
+robots at once.
+
+``IMPLEMENTATIONS[name](ctx, **args)`` returns an ``(N,)`` array for a query (bool for ``bool``
+results, float64 otherwise) or ``(N, 2)`` robot-frame vectors (x ahead, y left) for a motion;
+``move`` sums weighted motions and :func:`runtime.steering.wheel_speeds` turns the sum into wheel
+speeds (a vector's length is a speed in m/s, capped at the maximum speed).
+
+Argument conventions (what the interpreter passes):
+
+* quantities and numbers: float scalars or ``(N,)`` arrays, SI units;
+* ``target``: a Python ``int`` bit mask over palette indices (bit ``i`` is
+  ``palette.TARGET_INDEX`` value ``i``; colours and the goal / nest landmarks);
+* ``where`` (a ``pred``): a bool array ``(M,)`` over ``ctx.percepts``' received messages;
+* ``field``: a float array ``(M,)``, that field's decoded value in each received message;
+* an optional argument left out is simply not passed (``within`` then means the sensor's range);
+* ``chance`` / ``uniform`` / ``wander`` also take ``stream``, a small int per call site, so two
+  call sites draw independently (see :mod:`runtime.rng`).
+
+Motion semantics: unit vectors unless the doc says otherwise; zero when the target is not seen.
+``keep`` and ``align`` stop (zero) within ``ctx.arrival`` (5 mm) of their goal, which keeps a
+robot that has arrived from dithering.
+
+Diffusion is ARGoS's ``footbot_diffusion`` example as a vector: with the proximity readings'
+mean vector ``acc = (1/24) sum_k R_k (cos a_k, sin a_k)``, go straight ``(1, 0)`` when
+``angle(acc)`` lies within the go-straight range (Table I: +-5 deg) and ``|acc| < delta``
+(Table I: 0.1); otherwise head away from the obstacles, ``-acc / |acc|`` (ARGoS turns on the spot
+toward the side away from them).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fsmlang.catalogue import PRIMITIVES
+from runtime import kernels, rng
+from runtime.sensors import SENSOR_ANGLES, Percepts, proximity_distance
+from runtime.world import WorldConfig
+
+GO_STRAIGHT_ANGLE = math.radians(5.0)  # Table I: go straight angle range -5 .. +5 deg
+DIFFUSION_DELTA = 0.1  # Table I
+ARRIVAL = 0.005  # m
+
+_COS = np.cos(SENSOR_ANGLES)
+_SIN = np.sin(SENSOR_ANGLES)
+
+
+@dataclass
+class Context:
+    """Everything a primitive may read for one tick. The interpreter owns it: it sets
+    ``percepts``, ``tick``, ``time_in_state`` and ``ticks_in_state`` each tick; ``state`` keeps
+    per-robot primitive state between ticks (e.g. each ``wander`` call site's direction)."""
+
+    percepts: Percepts
+    tick: int
+    seed: int
+    n: int
+    config: WorldConfig = field(default_factory=WorldConfig)
+    time_in_state: np.ndarray | None = None  # (N,) s
+    ticks_in_state: np.ndarray | None = None  # (N,) int
+    robots: np.ndarray | None = None  # (N,) robot ids, as sent in messages
+    state: dict = field(default_factory=dict)
+    go_straight_angle: float = GO_STRAIGHT_ANGLE
+    diffusion_delta: float = DIFFUSION_DELTA
+    arrival: float = ARRIVAL
+
+    def __post_init__(self):
+        if self.robots is None:
+            self.robots = np.arange(self.n, dtype=np.int64)
+        if self.time_in_state is None:
+            self.time_in_state = np.zeros(self.n)
+        if self.ticks_in_state is None:
+            self.ticks_in_state = np.zeros(self.n, dtype=np.int64)
+
+
+IMPLEMENTATIONS: dict[str, Callable[..., np.ndarray]] = {}
+
+
+def _impl(name: str):
+    def register(fn):
+        if name not in PRIMITIVES:
+            raise KeyError(f"{name!r} is not in fsmlang.catalogue.PRIMITIVES")
+        IMPLEMENTATIONS[name] = fn
+        return fn
+
+    return register
+
+
+def _full(ctx: Context, x, dtype=np.float64) -> np.ndarray:
+    return np.array(np.broadcast_to(np.asarray(x, dtype=dtype), (ctx.n,)))
+
+
+def _unit(angle: np.ndarray) -> np.ndarray:
+    return np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+
+
+def _normalised(v: np.ndarray, min_length: float = 0.0) -> np.ndarray:
+    length = np.hypot(v[:, 0], v[:, 1])
+    ok = length > min_length
+    out = np.zeros_like(v)
+    out[ok] = v[ok] / length[ok, None]
+    return out
+
+
+# --------------------------------------------------------------------------- time, id, chance
+
+
+@_impl("time_in_state")
+def time_in_state(ctx: Context) -> np.ndarray:
+    return _full(ctx, ctx.time_in_state)
+
+
+@_impl("ticks_in_state")
+def ticks_in_state(ctx: Context) -> np.ndarray:
+    return _full(ctx, ctx.ticks_in_state)
+
+
+@_impl("time")
+def time(ctx: Context) -> np.ndarray:
+    return np.full(ctx.n, ctx.tick * ctx.config.tick)
+
+
+@_impl("id")
+def robot_id(ctx: Context) -> np.ndarray:
+    return np.asarray(ctx.robots, dtype=np.float64)
+
+
+@_impl("chance")
+def chance(ctx: Context, p, stream: int = 0) -> np.ndarray:
+    return rng.uniform01(ctx.seed, stream, ctx.tick, ctx.robots) < np.asarray(p, dtype=np.float64)
+
+
+@_impl("uniform")
+def uniform(ctx: Context, low, high, stream: int = 0) -> np.ndarray:
+    u = rng.uniform01(ctx.seed, stream, ctx.tick, ctx.robots)
+    low = np.asarray(low, dtype=np.float64)
+    return low + (np.asarray(high, dtype=np.float64) - low) * u
+
+
+# --------------------------------------------------------------------------- arithmetic
+
+
+@_impl("min")
+def minimum(ctx: Context, a, b) -> np.ndarray:
+    return _full(ctx, np.minimum(a, b))
+
+
+@_impl("max")
+def maximum(ctx: Context, a, b) -> np.ndarray:
+    return _full(ctx, np.maximum(a, b))
+
+
+@_impl("abs")
+def absolute(ctx: Context, a) -> np.ndarray:
+    return _full(ctx, np.abs(a))
+
+
+@_impl("ceil")
+def ceil(ctx: Context, x) -> np.ndarray:
+    return _full(ctx, np.ceil(x))
+
+
+@_impl("floor")
+def floor(ctx: Context, x) -> np.ndarray:
+    return _full(ctx, np.floor(x))
+
+
+# --------------------------------------------------------------------------- ground, light, proximity
+
+
+@_impl("on_nest")
+def on_nest(ctx: Context) -> np.ndarray:
+    return np.asarray(ctx.percepts.on_nest, dtype=bool).copy()
+
+
+@_impl("light")
+def light(ctx: Context) -> np.ndarray:
+    return ctx.percepts.light.sum(axis=1)
+
+
+@_impl("obstacle_near")
+def obstacle_near(ctx: Context, within=None) -> np.ndarray:
+    readings = ctx.percepts.proximity
+    if within is None:
+        return (readings > 0.0).any(axis=1)
+    d = proximity_distance(readings).min(axis=1)
+    return d < np.asarray(within, dtype=np.float64)
+
+
+# --------------------------------------------------------------------------- camera
+
+
+def _blob_mask(ctx: Context, target, within=None) -> np.ndarray:
+    """Blobs of ``target``: one bit mask for every robot, or (N,) masks (a target variable)."""
+    p = ctx.percepts
+    colour = p.blob_colour.astype(np.int64)
+    t = np.asarray(target, dtype=np.int64)
+    if t.ndim:
+        t = t[p.blob_receiver]
+    mask = ((t >> colour) & 1).astype(bool)
+    if within is not None:
+        w = np.asarray(within, dtype=np.float64)
+        if w.ndim:
+            w = w[p.blob_receiver]
+        mask &= p.blob_distance <= w
+    return mask
+
+
+def _nearest_blob(ctx: Context, target: int) -> np.ndarray:
+    return kernels.seg_first(ctx.percepts.blob_start, _blob_mask(ctx, target))
+
+
+@_impl("camera.sees")
+def camera_sees(ctx: Context, target, within=None) -> np.ndarray:
+    return kernels.seg_count(ctx.percepts.blob_start, _blob_mask(ctx, target, within)) > 0
+
+
+@_impl("camera.count")
+def camera_count(ctx: Context, target, within=None) -> np.ndarray:
+    counts = kernels.seg_count(ctx.percepts.blob_start, _blob_mask(ctx, target, within))
+    return counts.astype(np.float64)
+
+
+@_impl("camera.distance")
+def camera_distance(ctx: Context, target) -> np.ndarray:
+    k = _nearest_blob(ctx, target)
+    if not len(ctx.percepts.blob_distance):
+        return np.full(ctx.n, np.inf)
+    return np.where(k >= 0, ctx.percepts.blob_distance[np.maximum(k, 0)], np.inf)
+
+
+@_impl("camera.bearing")
+def camera_bearing(ctx: Context, target) -> np.ndarray:
+    """Bearing of the nearest blob; 0 when none is seen (test ``camera.sees`` first)."""
+    k = _nearest_blob(ctx, target)
+    if not len(ctx.percepts.blob_angle):
+        return np.zeros(ctx.n)
+    return np.where(k >= 0, ctx.percepts.blob_angle[np.maximum(k, 0)], 0.0)
+
+
+def _nearest_point(ctx: Context, target) -> tuple[np.ndarray, np.ndarray]:
+    """(found (N,), robot-frame position (N, 2)) of each robot's nearest blob of ``target``."""
+    p = ctx.percepts
+    k = _nearest_blob(ctx, target)
+    found = k >= 0
+    xy = np.zeros((ctx.n, 2))
+    if found.any():
+        kk = k[found]
+        xy[found] = p.blob_distance[kk, None] * _unit(p.blob_angle[kk])
+    return found, xy
+
+
+# --------------------------------------------------------------------------- messages
+
+
+def _msg_mask(ctx: Context, where) -> np.ndarray:
+    m = len(ctx.percepts.msg_receiver)
+    if where is None:
+        return np.ones(m, dtype=bool)
+    return np.asarray(where, dtype=bool).reshape(m)
+
+
+@_impl("received.any")
+def received_any(ctx: Context, where) -> np.ndarray:
+    return kernels.seg_count(ctx.percepts.msg_start, _msg_mask(ctx, where)) > 0
+
+
+@_impl("received.count")
+def received_count(ctx: Context, where) -> np.ndarray:
+    return kernels.seg_count(ctx.percepts.msg_start, _msg_mask(ctx, where)).astype(np.float64)
+
+
+@_impl("received.value")
+def received_value(ctx: Context, field, where=None) -> np.ndarray:
+    k = kernels.seg_first(ctx.percepts.msg_start, _msg_mask(ctx, where))
+    values = np.asarray(field, dtype=np.float64)
+    if not len(values):
+        return np.zeros(ctx.n)
+    return np.where(k >= 0, values[np.maximum(k, 0)], 0.0)
+
+
+@_impl("received.max")
+def received_max(ctx: Context, field, where=None) -> np.ndarray:
+    values = np.ascontiguousarray(field, dtype=np.float64)
+    return kernels.seg_max(ctx.percepts.msg_start, values, _msg_mask(ctx, where), 0.0)
+
+
+@_impl("received.distance")
+def received_distance(ctx: Context, where) -> np.ndarray:
+    k = kernels.seg_first(ctx.percepts.msg_start, _msg_mask(ctx, where))
+    rng_ = ctx.percepts.msg_range
+    if not len(rng_):
+        return np.full(ctx.n, np.inf)
+    return np.where(k >= 0, rng_[np.maximum(k, 0)], np.inf)
+
+
+# --------------------------------------------------------------------------- motions
+
+
+@_impl("diffuse")
+def diffuse(ctx: Context) -> np.ndarray:
+    r = ctx.percepts.proximity
+    acc = np.stack([r @ _COS, r @ _SIN], axis=-1) / r.shape[1]
+    angle = np.arctan2(acc[:, 1], acc[:, 0])
+    length = np.hypot(acc[:, 0], acc[:, 1])
+    straight = (np.abs(angle) <= ctx.go_straight_angle) & (length < ctx.diffusion_delta)
+    out = -_normalised(acc)
+    out[straight] = (1.0, 0.0)
+    return out
+
+
+def _light_vector(ctx: Context) -> np.ndarray:
+    r = ctx.percepts.light
+    return _normalised(np.stack([r @ _COS, r @ _SIN], axis=-1))
+
+
+@_impl("toward_light")
+def toward_light(ctx: Context) -> np.ndarray:
+    return _light_vector(ctx)
+
+
+@_impl("away_from_light")
+def away_from_light(ctx: Context) -> np.ndarray:
+    return -_light_vector(ctx)
+
+
+@_impl("wander")
+def wander(ctx: Context, spread, stream: int = 0) -> np.ndarray:
+    """A world-frame direction per robot (starting at its heading) that turns by a uniform
+    amount in [-spread, spread] once per tick; returned in the robot's frame."""
+    key = ("wander", stream)
+    st = ctx.state.get(key)
+    heading = ctx.percepts.heading
+    if st is None or len(st["direction"]) != ctx.n:
+        st = {"direction": np.array(heading, dtype=np.float64), "tick": ctx.tick}
+        ctx.state[key] = st
+    elif st["tick"] != ctx.tick:
+        u = rng.uniform01(ctx.seed, stream, ctx.tick, ctx.robots)
+        st["direction"] = st["direction"] + (2.0 * u - 1.0) * np.asarray(spread, dtype=np.float64)
+        st["tick"] = ctx.tick
+    return _unit(st["direction"] - heading)
+
+
+@_impl("approach")
+def approach(ctx: Context, target) -> np.ndarray:
+    found, xy = _nearest_point(ctx, target)
+    return _normalised(xy)
+
+
+@_impl("keep")
+def keep(ctx: Context, target, distance) -> np.ndarray:
+    found, xy = _nearest_point(ctx, target)
+    d = np.hypot(xy[:, 0], xy[:, 1])
+    want = np.asarray(distance, dtype=np.float64)
+    sign = np.where(d > want + ctx.arrival, 1.0, np.where(d < want - ctx.arrival, -1.0, 0.0))
+    sign = np.where(found, sign, 0.0)
+    return _normalised(xy) * sign[:, None]
+
+
+@_impl("repel")
+def repel(ctx: Context, target, within=None) -> np.ndarray:
+    p = ctx.percepts
+    mask = _blob_mask(ctx, target)
+    if within is not None:
+        w = np.asarray(within, dtype=np.float64)
+        if w.ndim:
+            w = w[p.blob_receiver]
+        mask &= p.blob_distance < w
+    return kernels.seg_repel(p.blob_start, mask, np.ascontiguousarray(p.blob_angle))
+
+
+@_impl("align")
+def align(ctx: Context, a, b) -> np.ndarray:
+    fa, pa = _nearest_point(ctx, a)
+    fb, pb = _nearest_point(ctx, b)
+    seg = pb - pa
+    ll = (seg * seg).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(ll > 0.0, -(pa * seg).sum(axis=1) / ll, 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    q = pa + t[:, None] * seg
+    out = _normalised(q, ctx.arrival)
+    out[~(fa & fb)] = 0.0
+    return out
+
+
+@_impl("forward")
+def forward(ctx: Context) -> np.ndarray:
+    out = np.zeros((ctx.n, 2))
+    out[:, 0] = 1.0
+    return out
+
+
+@_impl("hold")
+def hold(ctx: Context) -> np.ndarray:
+    return np.zeros((ctx.n, 2))
+
+
+# --------------------------------------------------------------------------- pose helpers
+
+
+def to_robot_frame(ctx: Context, vectors_world) -> np.ndarray:
+    """World-frame vectors ``(N, 2)`` (or one ``(2,)``) expressed in each robot's frame."""
+    v = np.broadcast_to(np.asarray(vectors_world, dtype=np.float64), (ctx.n, 2))
+    c, s = np.cos(ctx.percepts.heading), np.sin(ctx.percepts.heading)
+    return np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=-1)
+
+
+def pose_targets(ctx: Context, points_world, arrival: float | None = None) -> np.ndarray:
+    """Robot-frame unit vectors toward world points ``(N, 2)`` (or one ``(2,)``) from the
+    positioning sensor; zero within ``arrival`` (default ``ctx.arrival``) of the point. For
+    robots that navigate by position (e.g. resting robots returning to their start point)."""
+    pts = np.broadcast_to(np.asarray(points_world, dtype=np.float64), (ctx.n, 2))
+    rel = to_robot_frame(ctx, pts - ctx.percepts.position)
+    return _normalised(rel, ctx.arrival if arrival is None else arrival)
+
+
+missing = sorted(set(PRIMITIVES) - set(IMPLEMENTATIONS))
+if missing:  # pragma: no cover - caught by tests/test_primitives.py as well
+    raise RuntimeError(f"catalogue primitives without an implementation: {missing}")
+del missing
