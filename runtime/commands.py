@@ -221,6 +221,12 @@ def register(sub) -> None:
     asub.add_parser("list", help="the arenas shipped in arenas/")
     p.set_defaults(run=_guard(cmd_arena))
 
+    from runtime import experiment
+
+    p = sub.add_parser("experiment", help="sweeps: behaviours x arenas x robots x trials; Table III")
+    experiment.add_arguments(p)
+    p.set_defaults(run=experiment.experiment_main)
+
     p = sub.add_parser("bench", help="robot-steps per second and real-time factor per swarm size")
     p.add_argument("--robots", default="100,1000,10000", help="comma-separated swarm sizes")
     p.add_argument("--ticks", type=int, default=100)

@@ -1,0 +1,446 @@
+"""Tables and figures of an experiment (``runtime.experiment``): Table III, its comparison with
+the paper, and the paper's Fig. 7-style path pictures and box plots.
+
+Definitions (the trials are ``runtime.experiment.load_rows`` rows; medians are over formed
+trials unless said otherwise; "baseline" is Table III's *Subgoal* column, "treatment" its
+*Subgoal + Task allocation*, as the spec's ``[compare]`` chooses):
+
+* **time**: median formation tick (ticks of 0.1 s; ARGoS steps). The paper's header says "(s)"
+  but its text says "in the default Argos step size"; its values (2389 .. 20123) are steps.
+* **path**: median path length (m) of the formed chain nest -> subgoals -> goal; **A\\***: our
+  grid A* (``runtime.paths.astar_path``); **path/geodesic**: path length over the geodesic
+  shortest path, the limit no path beats (1.00 = optimal).
+* **resource reduction**: ``1 - median(active robot-seconds, treatment) /
+  median(active robot-seconds, baseline)``, over formed trials (a trial stops 5 s after its
+  path forms, so this is the cost of forming the path); the "all trials" column uses every
+  trial, the unformed ones running to the time cap.
+* **success**: formed trials / trials.
+
+Figures (matplotlib, the ``plots`` extra; drawn with the object API, no pyplot, no display):
+``paths.png`` - per arena, the A* path (red), the baseline's path (blue) and the treatment's
+(green), each from the trial with the median path length at the comparison swarm size, over the
+arena (the paper's Fig. 7; dashed grey: geodesic); ``box_formation_time.png`` and
+``box_path_ratio.png`` - per arena and swarm size, the formed trials of every behaviour.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections import defaultdict
+from pathlib import Path
+
+# The paper's Table III, by our arena names (its environments 1..8). Times are ARGoS steps
+# (ticks of 0.1 s), lengths metres, resource reduction per cent.
+PAPER_TABLE_III: dict[str, dict[str, float]] = {
+    "open1": {"env": 1, "time_subgoal": 4677, "time_ta": 5047, "astar_m": 5.00,
+              "path_subgoal_m": 6.57, "path_ta_m": 5.015, "resource_reduction_pct": 77.1},
+    "open2": {"env": 2, "time_subgoal": 7348, "time_ta": 2389, "astar_m": 5.64,
+              "path_subgoal_m": 7.375, "path_ta_m": 5.22, "resource_reduction_pct": 75.4},
+    "open3": {"env": 3, "time_subgoal": 5977, "time_ta": 5026, "astar_m": 6.645,
+              "path_subgoal_m": 7.475, "path_ta_m": 5.93, "resource_reduction_pct": 75.4},
+    "obstacle1": {"env": 4, "time_subgoal": 9754, "time_ta": 8383, "astar_m": 7.215,
+                  "path_subgoal_m": 9.88, "path_ta_m": 7.91, "resource_reduction_pct": 52.5},
+    "obstacle2": {"env": 5, "time_subgoal": 10124, "time_ta": 8164, "astar_m": 7.945,
+                  "path_subgoal_m": 7.515, "path_ta_m": 7.31, "resource_reduction_pct": 49.2},
+    "obstacle3": {"env": 6, "time_subgoal": 14471, "time_ta": 15280, "astar_m": 8.625,
+                  "path_subgoal_m": 10.05, "path_ta_m": 9.155, "resource_reduction_pct": 47.1},
+    "complex1": {"env": 7, "time_subgoal": 10464, "time_ta": 7679, "astar_m": 7.155,
+                 "path_subgoal_m": 7.115, "path_ta_m": 7.295, "resource_reduction_pct": 76.2},
+    "complex2": {"env": 8, "time_subgoal": 20123, "time_ta": 19770, "astar_m": 9.56,
+                 "path_subgoal_m": 10.57, "path_ta_m": 10.46, "resource_reduction_pct": 42.9},
+}
+TABLE_III_ROBOTS = 100
+"""Table III does not say its swarm size; the evaluation ran 60..100 robots. We compare at 100
+(the largest), or at the sweep's largest size when 100 is not swept."""
+
+# The paper's summary statements (Evaluation section), per cent.
+PAPER_SUMMARY: dict[str, float] = {
+    "test_cases": 40,
+    "baseline_success_pct": 80.0,
+    "baseline_shorter_than_astar_pct": 25.0,
+    "ta_shorter_than_astar_pct": 40.0,
+    "ta_shorter_than_baseline_pct": 100.0,
+    "ta_faster_pct": 87.5,
+    "mean_resource_reduction_pct": 61.93,
+}
+
+DASH = "–"
+
+
+def require_matplotlib() -> None:
+    from runtime.experiment import ExperimentError
+
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise ExperimentError("--figures needs matplotlib: pip install 'fsmlang[plots]'") from None
+
+
+# --------------------------------------------------------------------------- statistics
+
+
+def median(values) -> float | None:
+    v = [x for x in values if x is not None]
+    return statistics.median(v) if v else None
+
+
+def _fmt(v, digits: int = 2, pct: bool = False) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return DASH
+    if pct:
+        return f"{100 * v:.1f}"
+    if isinstance(v, int) or (isinstance(v, float) and v.is_integer() and digits == 0):
+        return f"{int(v)}"
+    return f"{v:.{digits}f}"
+
+
+def _rate(k: int, n: int) -> str:
+    return f"{k}/{n} ({100 * k / n:.0f}%)" if n else DASH
+
+
+def _reduction(ta: list[float], base: list[float]) -> float | None:
+    mb, mt = median(base), median(ta)
+    if mb is None or mt is None or mb <= 0:
+        return None
+    return 1.0 - mt / mb
+
+
+def cells(rows: list[dict]) -> dict[tuple, list[dict]]:
+    """Rows grouped by (behavior, arena, robots)."""
+    out: dict[tuple, list[dict]] = defaultdict(list)
+    for r in rows:
+        out[(r["behavior"], r["arena"], r["robots"])].append(r)
+    return out
+
+
+def cell_stats(group: list[dict]) -> dict:
+    formed = [r for r in group if r["formed"]]
+    return {
+        "trials": len(group),
+        "formed": len(formed),
+        "time": median(r["formation_tick"] for r in formed),
+        "path_m": median(r["path_length_m"] for r in formed),
+        "path_ratio": median(r["path_ratio"] for r in formed),
+        "active_formed": [r["active_robot_seconds"] for r in formed],
+        "active_all": [r["active_robot_seconds"] for r in group],
+        "engaged": median(r["engaged_robots"] for r in group),
+        "ticks": median(r["ticks"] for r in group),
+    }
+
+
+def table_iii(rows: list[dict], plan) -> list[dict]:
+    """One dict per (arena, robots) with Table III's columns (plus success and ratios)."""
+    by = cells(rows)
+    out = []
+    for a in plan.arenas:
+        for n in plan.spec.robots:
+            b = cell_stats(by.get((plan.baseline, a.id, n), []))
+            t = cell_stats(by.get((plan.treatment, a.id, n), []))
+            out.append({
+                "arena": a.id, "arena_name": a.name, "robots": n,
+                "time_baseline": b["time"], "time_treatment": t["time"],
+                "astar_m": a.astar_m, "geodesic_m": a.geodesic_m,
+                "path_baseline_m": b["path_m"], "path_treatment_m": t["path_m"],
+                "reduction": _reduction(t["active_formed"], b["active_formed"]),
+                "reduction_all": _reduction(t["active_all"], b["active_all"]),
+                "success_baseline": (b["formed"], b["trials"]),
+                "success_treatment": (t["formed"], t["trials"]),
+                "ratio_baseline": b["path_ratio"], "ratio_treatment": t["path_ratio"],
+            })
+    return out
+
+
+def comparison_robots(plan) -> int:
+    return TABLE_III_ROBOTS if TABLE_III_ROBOTS in plan.spec.robots else max(plan.spec.robots)
+
+
+def paper_statements(rows: list[dict], plan) -> dict:
+    """The paper's summary statements, measured on this sweep (fractions, None when undefined)."""
+    base = [r for r in rows if r["behavior"] == plan.baseline]
+    ta = [r for r in rows if r["behavior"] == plan.treatment]
+
+    def share(group, test):
+        group = list(group)
+        return (sum(bool(test(r)) for r in group) / len(group)) if group else None
+
+    fb, ft = [r for r in base if r["formed"]], [r for r in ta if r["formed"]]
+    paired = {}
+    for r in fb:
+        paired[(r["arena"], r["robots"], r["trial"])] = r
+    pairs = [(paired[(r["arena"], r["robots"], r["trial"])], r) for r in ft
+             if (r["arena"], r["robots"], r["trial"]) in paired]
+    reductions = [c["reduction"] for c in table_iii(rows, plan) if c["reduction"] is not None]
+    return {
+        "trials_baseline": len(base), "trials_treatment": len(ta), "pairs": len(pairs),
+        "baseline_success": share(base, lambda r: r["formed"]),
+        "ta_success": share(ta, lambda r: r["formed"]),
+        "baseline_shorter_than_astar": share(fb, lambda r: r["path_length_m"] < r["astar_m"]),
+        "ta_shorter_than_astar": share(ft, lambda r: r["path_length_m"] < r["astar_m"]),
+        "ta_shorter_than_baseline": share(pairs, lambda p: p[1]["path_length_m"] < p[0]["path_length_m"]),
+        "ta_faster": share(pairs, lambda p: p[1]["formation_tick"] < p[0]["formation_tick"]),
+        "mean_reduction": (sum(reductions) / len(reductions)) if reductions else None,
+    }
+
+
+# --------------------------------------------------------------------------- markdown
+
+
+def markdown(headers: list[str], body: list[list[str]], align: str | None = None) -> str:
+    align = align or "l" + "r" * (len(headers) - 1)
+    sep = ["---:" if a == "r" else ":---" for a in align]
+    lines = ["| " + " | ".join(headers) + " |", "| " + " | ".join(sep) + " |"]
+    lines += ["| " + " | ".join(row) + " |" for row in body]
+    return "\n".join(lines)
+
+
+def render_tables(rows: list[dict], plan) -> str:
+    """``table.md``: Table III (ours), the paper comparison, the summary statements and every
+    behaviour's per-cell statistics."""
+    spec = plan.spec
+    parts = [f"# Experiment{': ' + spec.name if spec.name else ''}", ""]
+    parts.append(f"{len(rows)}/{len(plan.trials)} trials stored; {spec.trials} trial(s) per cell; "
+                 f"robots {', '.join(map(str, spec.robots))}; max_ticks {spec.max_ticks}; "
+                 f"base seed {spec.seed}" + ("; paired seeds" if spec.pair_seeds else "")
+                 + (f"; failures {plan.failures['fraction']:g}" if plan.failures else "") + ".")
+    if plan.baseline and plan.treatment:
+        b, t = plan.baseline, plan.treatment
+        parts += ["", "## Table III (this sweep)", "",
+                  f"Subgoal = `{b}`, Subgoal + TA = `{t}`. Times: median formation tick "
+                  "(0.1 s) over formed trials; paths: median length (m) over formed trials; "
+                  "resource reduction: 1 − median active robot-seconds with TA / without "
+                  "(formed trials; and all trials); path/geo: path length / geodesic.", ""]
+        head = ["arena", "robots", "time subgoal", "time subgoal+TA", "path A* (m)",
+                "path subgoal (m)", "path subgoal+TA (m)", "resource reduction (%)",
+                "reduction, all trials (%)", "success subgoal", "success subgoal+TA",
+                "path/geo subgoal", "path/geo subgoal+TA"]
+        body = []
+        for c in table_iii(rows, plan):
+            body.append([c["arena"], str(c["robots"]), _fmt(c["time_baseline"], 0),
+                         _fmt(c["time_treatment"], 0), _fmt(c["astar_m"], 3),
+                         _fmt(c["path_baseline_m"], 3), _fmt(c["path_treatment_m"], 3),
+                         _fmt(c["reduction"], pct=True), _fmt(c["reduction_all"], pct=True),
+                         _rate(*c["success_baseline"]), _rate(*c["success_treatment"]),
+                         _fmt(c["ratio_baseline"], 3), _fmt(c["ratio_treatment"], 3)])
+        parts.append(markdown(head, body))
+
+        n = comparison_robots(plan)
+        parts += ["", f"## Beside the paper's Table III ({n} robots)", "",
+                  "Ours | paper. Paper times are ARGoS steps (its header says s, its text "
+                  "steps); its swarm size for Table III is not stated (the evaluation used 60–100).",
+                  ""]
+        head = ["env", "arena", "time subgoal", "paper", "time subgoal+TA", "paper", "A* (m)",
+                "paper", "path subgoal (m)", "paper", "path subgoal+TA (m)", "paper",
+                "resource reduction (%)", "paper"]
+        body = []
+        for c in (c for c in table_iii(rows, plan) if c["robots"] == n):
+            p = PAPER_TABLE_III.get(c["arena_name"]) or PAPER_TABLE_III.get(c["arena"]) or {}
+            body.append([str(p.get("env", DASH)), c["arena"],
+                         _fmt(c["time_baseline"], 0), _fmt(p.get("time_subgoal"), 0),
+                         _fmt(c["time_treatment"], 0), _fmt(p.get("time_ta"), 0),
+                         _fmt(c["astar_m"], 3), _fmt(p.get("astar_m"), 3),
+                         _fmt(c["path_baseline_m"], 3), _fmt(p.get("path_subgoal_m"), 3),
+                         _fmt(c["path_treatment_m"], 3), _fmt(p.get("path_ta_m"), 3),
+                         _fmt(c["reduction"], pct=True), _fmt(p.get("resource_reduction_pct"), 1)])
+        parts.append(markdown(head, body, "rl" + "r" * 12))
+
+        s = paper_statements(rows, plan)
+        ps = PAPER_SUMMARY
+        parts += ["", "## The paper's summary statements", "",
+                  f"Over all {s['trials_baseline']} + {s['trials_treatment']} trials of this sweep "
+                  f"(the paper: {ps['test_cases']:.0f} test cases); \"paired\" compares the two "
+                  f"controllers in the same arena, swarm size and trial index ({s['pairs']} pairs "
+                  "where both formed).", ""]
+        body = [
+            ["success rate, subgoal", _fmt(s["baseline_success"], pct=True), _fmt(ps["baseline_success_pct"], 1)],
+            ["success rate, subgoal+TA", _fmt(s["ta_success"], pct=True), DASH],
+            ["subgoal paths shorter than A*", _fmt(s["baseline_shorter_than_astar"], pct=True),
+             _fmt(ps["baseline_shorter_than_astar_pct"], 1)],
+            ["subgoal+TA paths shorter than A*", _fmt(s["ta_shorter_than_astar"], pct=True),
+             _fmt(ps["ta_shorter_than_astar_pct"], 1)],
+            ["subgoal+TA path shorter than subgoal's (paired)", _fmt(s["ta_shorter_than_baseline"], pct=True),
+             _fmt(ps["ta_shorter_than_baseline_pct"], 1)],
+            ["subgoal+TA formed faster (paired)", _fmt(s["ta_faster"], pct=True), _fmt(ps["ta_faster_pct"], 1)],
+            ["mean resource reduction over cells", _fmt(s["mean_reduction"], pct=True),
+             _fmt(ps["mean_resource_reduction_pct"], 2)],
+        ]
+        parts.append(markdown(["statement (%)", "ours", "paper"], body))
+
+    parts += ["", "## Every behaviour, per cell", "",
+              "Medians; time, path and path/geo over formed trials, the rest over all trials.", ""]
+    head = ["behavior", "arena", "robots", "formed", "time (ticks)", "path (m)", "path/geo",
+            "active robot-s", "engaged robots", "ticks run"]
+    body = []
+    by = cells(rows)
+    for b in plan.behaviors:
+        for a in plan.arenas:
+            for n in spec.robots:
+                st = cell_stats(by.get((b.id, a.id, n), []))
+                body.append([b.id, a.id, str(n), _rate(st["formed"], st["trials"]),
+                             _fmt(st["time"], 0), _fmt(st["path_m"], 3), _fmt(st["path_ratio"], 3),
+                             _fmt(median(st["active_all"]), 1), _fmt(st["engaged"], 1),
+                             _fmt(st["ticks"], 0)])
+    parts.append(markdown(head, body, "llr" + "r" * 7))
+    return "\n".join(parts) + "\n"
+
+
+# --------------------------------------------------------------------------- figures
+
+BASELINE_COLOUR, TREATMENT_COLOUR, ASTAR_COLOUR = "tab:blue", "tab:green", "tab:red"
+OTHER_COLOURS = ["tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"]
+
+
+def _colours(plan) -> dict[str, str]:
+    out, others = {}, iter(OTHER_COLOURS * 4)
+    for b in plan.behaviors:
+        out[b.id] = (BASELINE_COLOUR if b.id == plan.baseline else
+                     TREATMENT_COLOUR if b.id == plan.treatment else next(others))
+    return out
+
+
+def _label(plan, bid: str) -> str:
+    if bid == plan.baseline:
+        return "Subgoal"
+    if bid == plan.treatment:
+        return "Subgoal + TA"
+    return plan.behavior(bid).name
+
+
+def median_trial(group: list[dict]) -> dict | None:
+    """The formed trial with the median path length (the lower median for an even count)."""
+    formed = sorted((r for r in group if r["formed"] and r["path"]),
+                    key=lambda r: (r["path_length_m"], r["trial"]))
+    return formed[(len(formed) - 1) // 2] if formed else None
+
+
+def _draw_arena(ax, arena) -> None:
+    from matplotlib.patches import Circle, Polygon, Rectangle
+
+    ax.add_patch(Rectangle((0, 0), arena.width, arena.height, facecolor="#fafafa",
+                           edgecolor="#282828", linewidth=2, zorder=0))
+    ax.add_patch(Polygon(arena.nest, closed=True, facecolor="#aad2fa", edgecolor="none", zorder=1))
+    for o in arena.obstacles:
+        ax.add_patch(Polygon(o, closed=True, facecolor="#969696", edgecolor="#5a5a5a", zorder=2))
+    ax.add_patch(Circle(arena.light_position, 0.08, facecolor="#ffdc00", edgecolor="#c88c00", zorder=6))
+    ax.add_patch(Circle(arena.goal, 0.30, facecolor="none", edgecolor="#ffbedc", zorder=6))
+    ax.add_patch(Circle(arena.goal, 0.09, facecolor="#ff5fa0", edgecolor="none", zorder=6))
+    ax.set_xlim(-0.05, arena.width + 0.05)
+    ax.set_ylim(-0.05, arena.height + 0.05)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+
+
+def _line(ax, points, **kw):
+    if points:
+        xs, ys = zip(*points, strict=True)
+        ax.plot(xs, ys, **kw)
+
+
+def paths_figure(rows: list[dict], plan, path: Path, robots: int | None = None) -> Path:
+    """Fig. 7: one panel per arena with A* (red), each behaviour's median-trial path."""
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    from runtime.arena import load_arena
+
+    n = robots or comparison_robots(plan)
+    colours = _colours(plan)
+    k = len(plan.arenas)
+    ncols = 2 if k > 1 else 1
+    nrows = math.ceil(k / ncols)
+    fig = Figure(figsize=(6.4 * ncols, 3.6 * nrows + 0.6), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    by = cells(rows)
+    for ax, a in zip(axes, plan.arenas, strict=False):
+        arena = load_arena(a.ref)
+        _draw_arena(ax, arena)
+        _line(ax, a.geodesic_points, color="0.45", linestyle="--", linewidth=0.9, zorder=3)
+        _line(ax, a.astar_points, color=ASTAR_COLOUR, linewidth=2.0, zorder=4)
+        notes = [f"A* {a.astar_m:.2f} m"]
+        for i, b in enumerate(plan.behaviors):
+            r = median_trial(by.get((b.id, a.id, n), []))
+            if r is None:
+                notes.append(f"{_label(plan, b.id)} –")
+                continue
+            # earlier behaviours drawn wider, so a path another one repeats still shows
+            _line(ax, r["path"], color=colours[b.id], linewidth=max(1.5, 3.4 - 1.0 * i), marker="o",
+                  markersize=max(3.0, 5.0 - 1.0 * i), zorder=5 + i)
+            notes.append(f"{_label(plan, b.id)} {r['path_length_m']:.2f} m")
+        ax.set_title(f"{a.id}: " + ", ".join(notes), fontsize=9)
+    for ax in axes[k:]:
+        ax.set_visible(False)
+    handles = [Line2D([], [], color=ASTAR_COLOUR, linewidth=2, label="A*"),
+               Line2D([], [], color="0.45", linestyle="--", label="geodesic")]
+    handles += [Line2D([], [], color=colours[b.id], linewidth=2, marker="o", markersize=3.5,
+                       label=f"{_label(plan, b.id)} (median trial)") for b in plan.behaviors]
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=9)
+    fig.suptitle(f"Formed paths, {n} robots", fontsize=11)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def box_figure(rows: list[dict], plan, path: Path, value: str, ylabel: str, title: str,
+               reference=None) -> Path:
+    """Box plots of ``value`` over formed trials: per arena (x), per behaviour (boxes), one
+    panel per swarm size. ``reference(arena_info)`` draws a red tick per arena (e.g. A*)."""
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
+
+    colours = _colours(plan)
+    robots = plan.spec.robots
+    nb = len(plan.behaviors)
+    fig = Figure(figsize=(max(6.0, 1.1 * len(plan.arenas) * max(1, nb) / 1.6), 2.9 * len(robots) + 0.6),
+                 layout="constrained")
+    axes = fig.subplots(len(robots), 1, squeeze=False).ravel()
+    by = cells(rows)
+    width = 0.8 / max(1, nb)
+    for ax, n in zip(axes, robots, strict=True):
+        anything = False
+        for bi, b in enumerate(plan.behaviors):
+            for ai, a in enumerate(plan.arenas):
+                vals = [r[value] for r in by.get((b.id, a.id, n), []) if r["formed"] and r[value] is not None]
+                if not vals:
+                    continue
+                anything = True
+                pos = ai + (bi - (nb - 1) / 2) * width
+                bp = ax.boxplot([vals], positions=[pos], widths=width * 0.85, patch_artist=True,
+                                manage_ticks=False)
+                for patch in bp["boxes"]:
+                    patch.set_facecolor(colours[b.id])
+                    patch.set_alpha(0.6)
+                for med in bp["medians"]:
+                    med.set_color("black")
+        if reference is not None:
+            for ai, a in enumerate(plan.arenas):
+                ref = reference(a)
+                if ref is not None:
+                    ax.hlines(ref, ai - 0.45, ai + 0.45, colors=ASTAR_COLOUR, linewidth=1.2)
+        if not anything:
+            ax.text(0.5, 0.5, "no formed trials", transform=ax.transAxes, ha="center", va="center",
+                    color="0.4")
+        ax.set_xticks(range(len(plan.arenas)), [a.id for a in plan.arenas], fontsize=8)
+        ax.set_xlim(-0.6, len(plan.arenas) - 0.4)
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"{n} robots", fontsize=9)
+        ax.grid(axis="y", alpha=0.3)
+    handles = [Patch(facecolor=colours[b.id], alpha=0.6, label=_label(plan, b.id)) for b in plan.behaviors]
+    if reference is not None:
+        handles.append(Patch(facecolor=ASTAR_COLOUR, label="A*"))
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=9)
+    fig.suptitle(title, fontsize=11)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def write_figures(rows: list[dict], plan, folder: Path) -> list[Path]:
+    """``paths.png``, ``box_formation_time.png``, ``box_path_ratio.png`` in ``folder``."""
+    require_matplotlib()
+    folder.mkdir(parents=True, exist_ok=True)
+    return [
+        paths_figure(rows, plan, folder / "paths.png"),
+        box_figure(rows, plan, folder / "box_formation_time.png", "formation_tick",
+                   "formation time (ticks)", "Formation time, formed trials"),
+        box_figure(rows, plan, folder / "box_path_ratio.png", "path_ratio", "path / geodesic",
+                   "Path length over the geodesic, formed trials (red: A*)",
+                   reference=lambda a: a.astar_m / a.geodesic_m if a.geodesic_m else None),
+    ]

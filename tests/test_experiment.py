@@ -1,0 +1,294 @@
+"""Experiments: specs, seeds, storage and resume, the three executors, tables and figures.
+
+Trials are tiny (10 robots, 100 ticks): the controllers are still being tuned, so "formed" is
+data here. The table and figure tests use a stand-in trial function with formed paths.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import math
+import os
+import signal
+import socket
+import sqlite3
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import fsmlang
+from runtime import experiment as ex
+from runtime import report
+from runtime.arena import PAPER_ASTAR_M, arena_names
+
+REPO = Path(__file__).resolve().parent.parent
+SUBGOAL = str(REPO / "behaviors" / "subgoal.fsm")
+TA = str(REPO / "behaviors" / "subgoal_task_allocation.fsm")
+HAVE_DASK = all(importlib.util.find_spec(m) for m in ("dask", "distributed"))
+HAVE_MPL = importlib.util.find_spec("matplotlib") is not None
+VOLATILE = {"wall_seconds", "finished", "sweep_id"}
+
+
+def write_spec(tmp_path: Path, trials: int = 2, arenas=("open1", "obstacle1"), extra: str = "",
+               behaviors=(SUBGOAL, TA), max_ticks: int = 100) -> Path:
+    text = (f"behaviors = {list(behaviors)!r}\narenas = {list(arenas)!r}\nrobots = [10]\n"
+            f"trials = {trials}\nseed = 3\nmax_ticks = {max_ticks}\n{extra}").replace("'", '"')
+    path = tmp_path / "tiny.toml"
+    path.write_text(text)
+    return path
+
+
+def plan_for(spec_path: Path, out: Path) -> ex.Plan:
+    spec, sp = ex.load_spec(str(spec_path))
+    return ex.make_plan(spec, sp, str(out))
+
+
+def stable(rows):
+    return [{k: v for k, v in r.items() if k not in VOLATILE} for r in rows]
+
+
+def parse(argv):
+    p = argparse.ArgumentParser()
+    ex.add_arguments(p)
+    return p.parse_args(argv)
+
+
+# --------------------------------------------------------------------------- seeds and spec
+
+
+def test_trial_seeds_are_fixed_digests():
+    # blake2b of a canonical string: the same in every process, machine and Python version
+    assert ex.trial_seed(1, "*", "open1", 100, 0) == 3141263051
+    assert ex.trial_seed(1, "*", "open1", 100, 1) == 3326542623
+    assert ex.trial_seed(7, "behaviors/subgoal.fsm", "obstacle1", 60, 3) == 701481191
+    code = "from runtime.experiment import trial_seed; print(trial_seed(1, '*', 'open1', 100, 0))"
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,
+                         env={**os.environ, "PYTHONHASHSEED": "12345"}, check=True)
+    assert out.stdout.strip() == "3141263051"
+
+
+def test_plan_pairs_seeds_and_keys(tmp_path):
+    plan = plan_for(write_spec(tmp_path), tmp_path / "out")
+    assert len(plan.trials) == 2 * 2 * 1 * 2
+    assert len({t.key for t in plan.trials}) == len(plan.trials)
+    by_cell = {}
+    for t in plan.trials:
+        by_cell.setdefault((t.arena, t.robots, t.trial), set()).add(t.seed)
+    assert all(len(seeds) == 1 for seeds in by_cell.values())  # both controllers, same swarm
+    assert len({next(iter(s)) for s in by_cell.values()}) == len(by_cell)
+    assert plan.baseline == SUBGOAL and plan.treatment == TA  # the shipped pair by default
+    unpaired = plan_for(write_spec(tmp_path, extra="pair_seeds = false\n"), tmp_path / "o2")
+    assert len({t.seed for t in unpaired.trials}) == len(unpaired.trials)
+    b = plan.behaviors[1]
+    assert len(b.sources) == 2 and all(len(v) == 64 for v in b.sources.values())  # + fragment
+    assert plan.arenas[1].astar_m == pytest.approx(7.229, abs=1e-3)
+
+
+def test_paper_spec_is_table_iii():
+    spec, path = ex.load_spec(str(REPO / "experiments" / "paper.toml"))
+    assert set(spec.arenas) == set(arena_names()) and spec.arenas == ex.DEFAULT_ARENAS
+    assert spec.robots == [60, 80, 100] and spec.trials == 5 and spec.max_ticks == 30000
+    assert spec.compare.baseline.endswith("subgoal.fsm")
+    assert spec.compare.treatment.endswith("subgoal_task_allocation.fsm")
+    assert {k: v["astar_m"] for k, v in report.PAPER_TABLE_III.items()} == PAPER_ASTAR_M
+    assert [v["env"] for v in report.PAPER_TABLE_III.values()] == list(range(1, 9))
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("robots = [60, \"x\"]", "robots[1]"),
+    ("trails = 3", "trails: unknown key"),
+    ("failures = 2.0", "failures: a fraction"),
+    ("failures = {fraction = 0.1, frm = 3}", "failures.frm: unknown key"),
+    ("world = {subsetps = 3}", "WorldConfig has no field `subsetps`"),
+    ("arenas = [\"nowhere\"]", "arenas: unknown arena `nowhere`"),
+    ("behaviors = [\"nope.fsm\"]", "behaviors: nope.fsm: no such file"),
+    ("compare = {baseline = \"behaviors/subgoal.fsm\", treatment = \"x.fsm\"}", "compare.treatment"),
+    ("[params.\"behaviors/subgoal.fsm\"]\nsubgoal_gap = \"3s\"", "subgoal_gap` is a length"),
+    ("[params.\"*\"]\nnosuch = 1", 'params."*".nosuch'),
+    ("robots = = 3", "TOML"),
+])
+def test_bad_specs_name_the_file_and_field(tmp_path, capsys, monkeypatch, text, needle):
+    monkeypatch.chdir(REPO)
+    path = tmp_path / "bad.toml"
+    path.write_text(text + "\n")
+    assert ex.experiment_main(parse([str(path), "--out", str(tmp_path / "o"), "--quiet"])) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and needle in err and "Traceback" not in err
+    assert str(path) in err or "unknown arena" in err
+
+
+def test_cli_options_override_the_spec(tmp_path):
+    args = parse([str(write_spec(tmp_path)), "--robots", "6,8", "--robots", "12", "--arenas",
+                  "open2", "--trials", "4", "--seed", "9", "--max-ticks", "50"])
+    spec, _ = ex.load_spec(args.spec, ex._overrides(args))
+    assert (spec.robots, spec.arenas, spec.trials, spec.seed, spec.max_ticks) == ([6, 8, 12], ["open2"], 4, 9, 50)
+    with pytest.raises(ex.ExperimentError, match="--trials: trials"):
+        ex.load_spec(args.spec, {"trials": 0})
+
+
+# --------------------------------------------------------------------------- executors
+
+
+def test_same_rows_serial_pool_and_dask(tmp_path):
+    spec = write_spec(tmp_path, behaviors=(TA,))  # 2 arenas x 1 robot count x 2 trials
+    serial = ex.run_sweep(plan_for(spec, tmp_path / "serial"), workers=1, progress=False)
+    assert serial.ran == 4 and not serial.failed
+    pool = ex.run_sweep(plan_for(spec, tmp_path / "pool"), workers=2, progress=False)
+    assert stable(pool.rows) == stable(serial.rows)
+    assert {r["seed"] for r in serial.rows} == {t.seed for t in serial.plan.trials}
+    assert all(r["astar_m"] > r["geodesic_m"] > 0 for r in serial.rows)
+    csv_lines = (tmp_path / "serial" / "trials.csv").read_text().splitlines()
+    assert len(csv_lines) == 5 and csv_lines[0].startswith("behavior,")
+    if not HAVE_DASK:
+        pytest.skip("dask/distributed not installed: serial and pool compared only")
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+        address = "dask://" + cluster.scheduler_address.removeprefix("tcp://")
+        dask = ex.run_sweep(plan_for(spec, tmp_path / "dask"), executor=address, progress=False)
+    assert stable(dask.rows) == stable(serial.rows)
+
+
+def test_unreachable_dask_and_missing_dask(tmp_path, capsys, monkeypatch):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    args = parse([str(write_spec(tmp_path)), "--out", str(tmp_path / "o"), "--executor",
+                  f"dask://127.0.0.1:{port}", "--quiet"])
+    if HAVE_DASK:
+        monkeypatch.setattr(ex, "DASK_CONNECT_TIMEOUT", 1.0)
+        assert ex.experiment_main(args) == 2
+        assert "error: cannot reach the Dask scheduler" in capsys.readouterr().err
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as if not installed
+    assert ex.experiment_main(args) == 2
+    assert "fsmlang[dask]" in capsys.readouterr().err
+    args.executor = "dask://nowhere"
+    assert ex.experiment_main(args) == 2
+    assert "dask://HOST:PORT" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- storage and resume
+
+
+def _count(db: Path) -> int:
+    if not db.exists():
+        return 0
+    try:
+        conn = sqlite3.connect(db, timeout=1)
+        try:
+            return conn.execute("SELECT count(*) FROM trials").fetchone()[0]
+        finally:
+            conn.close()
+    except sqlite3.OperationalError:
+        return 0
+
+
+def test_killed_sweep_resumes_without_duplicates(tmp_path, capsys):
+    spec, out = write_spec(tmp_path, max_ticks=60), tmp_path / "out"  # 8 trials
+    db = out / "trials.sqlite"
+    proc = subprocess.Popen([sys.executable, "-m", "runtime.experiment", str(spec), "--workers", "1",
+                             "--out", str(out), "--quiet"], cwd=REPO, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 40
+    while _count(db) < 2 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "--resume" in err and "Traceback" not in err
+    stored = _count(db)
+    assert 2 <= stored < 8
+
+    args = parse([str(spec), "--out", str(out), "--workers", "1", "--quiet"])
+    assert ex.experiment_main(args) == 2  # no --resume: nothing is overwritten
+    assert "already holds" in capsys.readouterr().err
+    args.resume = True
+    assert ex.experiment_main(args) == 0
+    captured = capsys.readouterr()
+    assert f"{8 - stored} trials run, {stored} already stored" in captured.err
+    assert "## Table III (this sweep)" in captured.out
+    with sqlite3.connect(db) as conn:
+        keys = [k for (k,) in conn.execute("SELECT key FROM trials")]
+        sweeps = conn.execute("SELECT version, spec_json, behaviors_json FROM sweeps").fetchall()
+    plan = plan_for(spec, out)
+    assert len(keys) == len(set(keys)) == 8 and set(keys) == {t.key for t in plan.trials}
+    assert len(sweeps) == 2 and sweeps[0][0] == fsmlang.__version__
+    assert '"robots": [10]' in sweeps[0][1] and "path_formation.fsm" in sweeps[0][2]
+    assert ex.experiment_main(args) == 0  # all stored: runs nothing, exports again
+    assert "0 trials run, 8 already stored" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- tables and figures
+
+
+def fake_trial(behavior, arena, robots, seed, max_ticks, params=None, failures=None, world=None,
+               hold_ticks=50):
+    """A stand-in for run_trial with formed paths, a pure function of its arguments."""
+    _, shas = ex.behavior_sources(behavior)
+    ta = "task_allocation" in behavior
+    formed = seed % 5 != 0
+    length = 5.0 + (seed % 97) / 50 - (0.4 if ta else 0.0)
+    tick = 1000 + seed % 3000 - (200 if ta else 0)
+    path = [[1.2, 2.0], [3.0, 2.0 + (seed % 7) / 10], [6.2, 2.0]]
+    return {"behavior": Path(behavior).stem, "arena": arena, "robots": robots, "seed": seed,
+            "ticks": tick + hold_ticks if formed else max_ticks, "formed": formed,
+            "formation_tick": tick if formed else None, "path_length_m": length if formed else None,
+            "path": path if formed else [], "active_robot_seconds": (300.0 if ta else 900.0) + seed % 11,
+            "engaged_robots": 5, "state_counts": {"Exploring": robots}, "transition_counts": {"a": 1},
+            "wall_seconds": 0.0, "sources_sha256": ex._sources_digest(shas), "version": "test"}
+
+
+def broken_trial(*args, **kwargs):
+    if args[3] % 2:
+        raise TypeError("boom")
+    return fake_trial(*args, **kwargs)
+
+
+def test_failed_trials_are_reported_and_retried(tmp_path):
+    plan = plan_for(write_spec(tmp_path, trials=3), tmp_path / "out")
+    first = ex.run_sweep(plan, workers=1, progress=False, trial_fn=broken_trial)
+    odd = sum(t.seed % 2 for t in plan.trials)
+    assert 0 < odd < 12 and len(first.failed) == odd and len(first.rows) == 12 - odd
+    assert "TypeError: boom" in first.failed[0][1]
+    again = ex.run_sweep(plan, workers=1, progress=False, resume=True, trial_fn=fake_trial)
+    assert again.ran == odd and len(again.rows) == 12
+
+
+def test_table_iii_and_figures(tmp_path):
+    plan = plan_for(write_spec(tmp_path, trials=5), tmp_path / "out")
+    res = ex.run_sweep(plan, workers=1, progress=False, trial_fn=fake_trial, figures=HAVE_MPL)
+    rows = res.rows
+    cell = report.table_iii(rows, plan)[1]  # obstacle1, 10 robots
+    base = [r for r in rows if r["behavior"] == SUBGOAL and r["arena"] == "obstacle1"]
+    ta = [r for r in rows if r["behavior"] == TA and r["arena"] == "obstacle1"]
+    fb, ft = [r for r in base if r["formed"]], [r for r in ta if r["formed"]]
+    assert cell["time_baseline"] == statistics.median(r["formation_tick"] for r in fb)
+    assert cell["path_treatment_m"] == statistics.median(r["path_length_m"] for r in ft)
+    expect = 1 - (statistics.median(r["active_robot_seconds"] for r in ft)
+                  / statistics.median(r["active_robot_seconds"] for r in fb))
+    assert cell["reduction"] == pytest.approx(expect)
+    assert cell["success_baseline"] == (len(fb), 5)
+    assert cell["ratio_baseline"] == pytest.approx(statistics.median(
+        r["path_length_m"] / r["geodesic_m"] for r in fb), abs=1e-6)
+    med = report.median_trial(fb)
+    assert med["path_length_m"] == sorted(r["path_length_m"] for r in fb)[(len(fb) - 1) // 2]
+    assert med["path"] and isinstance(med["path"][0], list)  # the polyline came back from SQLite
+
+    table = (plan.out / "table.md").read_text()
+    assert table == res.table
+    for heading in ("## Table III (this sweep)", "## Beside the paper's Table III (10 robots)",
+                    "## The paper's summary statements", "## Every behaviour, per cell"):
+        assert heading in table
+    assert "| 4 | obstacle1 |" in table and "| 9754 |" in table and "| 52.5 |" in table
+    s = report.paper_statements(rows, plan)
+    assert s["ta_faster"] == 1.0 and s["ta_shorter_than_baseline"] == 1.0  # by construction
+    assert not math.isnan(s["mean_reduction"])
+    if HAVE_MPL:
+        names = sorted(p.name for p in res.figures)
+        assert names == ["box_formation_time.png", "box_path_ratio.png", "paths.png"]
+        assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in res.figures)
