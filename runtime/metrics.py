@@ -7,6 +7,10 @@
 * **path length**: that chain's polyline length, in metres.
 * **formed / formation tick**: the path exists at every tick from the formation tick on for
   ``hold_ticks`` ticks (5 s by default); the formation tick is the first tick of that streak.
+* **settled**: after formation the path keeps improving (the heuristic optimisations move its
+  robots); it is settled once its length has stayed within ``settle_tolerance`` (1 cm) for
+  ``settle_ticks`` ticks (10 s). A run stops when the path is settled; the reported path and
+  path length are the last ones found (the settled path, or the path at the time cap).
 * **active robot-seconds**: the sum over ticks of the alive robots in states not marked ``idle``,
   times the tick length. **engaged robots**: robots that were ever in a ``path`` state.
 """
@@ -59,12 +63,17 @@ class Metrics:
     goal: tuple[float, float]
     obstacles: object
     hold_ticks: int = 50
+    settle_ticks: int = 100
+    settle_tolerance: float = 0.01
     active_ticks: int = 0
     streak_start: int | None = None
     formation_tick: int | None = None
     path_length: float | None = None
     path: list = field(default_factory=list)
     ever_path: np.ndarray | None = None
+    formation_length: float | None = None
+    recent: list = field(default_factory=list)  # path lengths of the last settle_ticks ticks
+    settled_tick: int | None = None
 
     def __post_init__(self):
         self.ever_path = np.zeros(self.n, dtype=bool)
@@ -79,13 +88,25 @@ class Metrics:
         if found is None:
             if self.formation_tick is None:
                 self.streak_start = None
+            self.recent.clear()
             return
+        self.path_length, self.path = found
         if self.streak_start is None:
             self.streak_start = tick
         if self.formation_tick is None:
-            self.path_length, self.path = found
             if tick - self.streak_start + 1 >= self.hold_ticks:
                 self.formation_tick = self.streak_start
+                self.formation_length = self.path_length
+            return
+        self.recent.append(self.path_length)
+        if len(self.recent) > self.settle_ticks:
+            self.recent.pop(0)
+            if max(self.recent) - min(self.recent) <= self.settle_tolerance and self.settled_tick is None:
+                self.settled_tick = tick
+
+    @property
+    def settled(self) -> bool:
+        return self.settled_tick is not None
 
     @property
     def formed(self) -> bool:

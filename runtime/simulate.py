@@ -49,7 +49,9 @@ class Result:
             "ticks": self.ticks,
             "formed": mt.formed,
             "formation_tick": mt.formation_tick,
-            "path_length_m": mt.path_length if mt.formed else None,
+            "path_length_m": round(mt.path_length, 4) if mt.formed else None,
+            "formation_path_length_m": round(mt.formation_length, 4) if mt.formed else None,
+            "settled_tick": mt.settled_tick,
             "path": [list(p) for p in mt.path] if mt.formed else [],
             "active_robot_seconds": round(mt.active_robot_seconds, 3),
             "engaged_robots": mt.engaged_robots,
@@ -101,7 +103,7 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
             trace.record(tick, world.position, world.heading, run.state, leds, world.alive, run.fired)
         if progress is not None:
             progress(tick)
-        if stop_when_formed and metrics.formed:
+        if stop_when_formed and metrics.settled:
             break
         if program.terminal_states[run.state[world.alive]].all() and world.alive.any():
             break

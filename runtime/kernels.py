@@ -1,0 +1,602 @@
+"""Compiled kernels: the per-pair and per-ray loops numpy cannot express without Python.
+
+* :class:`EdgeGrid` buckets line segments (obstacle edges and outer walls) into a uniform grid;
+  :func:`segments_clear` walks each query segment through the grid cells it crosses
+  (Amanatides & Woo's traversal) and tests only the edges listed there: line of sight.
+* :func:`proximity_edges` / :func:`proximity_robots`: the foot-bot's 24 proximity rays against
+  the edges near each robot and against neighbouring robot discs.
+* :func:`classify_pairs` / :func:`occlude_pairs`: distances and flag bits for the k-d tree's
+  neighbour pairs; :func:`pair_csr` turns them into receiver-major arrays sorted by range within
+  each receiver (camera blobs and range-and-bearing messages), bearings included.
+* :func:`light_kernel`, :func:`proximity_readings`: the light and proximity sensor models.
+* ``seg_*``: reductions over those receiver segments, for the primitives.
+
+All kernels are ``numba.njit(cache=True)``: the first call in a fresh checkout compiles (a few
+seconds), later processes load the cached machine code. Kernels with a ``prange`` loop exist
+twice (see :func:`_threaded`): threads pay off only for big swarms. Parallel loops write
+disjoint outputs only, so results do not depend on the thread count.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import types
+
+import numba
+import numpy as np
+from numba import prange
+
+# Loops shorter than these run on one thread: a parallel region costs a wake-up of the thread
+# pool, and on a loaded machine a barrier waits for a descheduled thread (milliseconds).
+PARALLEL_MIN_ROBOTS = 4096
+PARALLEL_MIN_PAIRS = 65536
+
+
+def _threaded(size_arg: int, min_size: int):
+    """Compile a ``prange`` kernel twice, threaded and serial (``prange`` as ``range``), and
+    call the threaded one only when ``args[size_arg]`` has at least ``min_size`` rows and numba
+    has more than one thread. Both give the same bits."""
+
+    def wrap(fn):
+        serial_py = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_serial",
+                                       fn.__defaults__, fn.__closure__)
+        serial_py.__qualname__ = fn.__qualname__ + "_serial"
+        serial_py.__module__ = fn.__module__
+        serial = numba.njit(cache=True)(serial_py)
+        threaded = numba.njit(cache=True, parallel=True)(fn)
+
+        @functools.wraps(fn)
+        def call(*args):
+            if args[size_arg].shape[0] >= min_size and numba.get_num_threads() > 1:
+                return threaded(*args)
+            return serial(*args)
+
+        call.serial, call.threaded = serial, threaded
+        return call
+
+    return wrap
+
+
+N_RAYS = 24
+RAY_SPACING = 2.0 * math.pi / N_RAYS
+RAY_OFFSET = 0.5 * RAY_SPACING  # ARGoS: sensor 0 sits half a spacing left of straight ahead
+
+
+# --------------------------------------------------------------------------- the edge grid
+
+
+class EdgeGrid:
+    """Edges ``(E, 4)`` (x0, y0, x1, y1) bucketed in square cells of side ``cell``.
+
+    ``wall[e]`` marks the outer walls: they stop proximity rays but are skipped by line of sight
+    (nothing inside the arena can be hidden behind the arena's own boundary)."""
+
+    def __init__(self, edges: np.ndarray, wall: np.ndarray, bounds: tuple[float, float, float, float],
+                 cell: float = 0.5):
+        # private writable copies: one compiled signature whatever the caller's flags
+        edges = np.array(edges, dtype=np.float64, order="C").reshape(-1, 4)
+        self.edges = edges
+        self.wall = np.array(wall, dtype=np.bool_, order="C")
+        self.has_occluders = bool(np.any(~self.wall))
+        x0, y0, x1, y1 = bounds
+        margin = cell
+        self.x0, self.y0 = float(x0 - margin), float(y0 - margin)
+        self.cell = float(cell)
+        self.nx = max(1, int(math.ceil((x1 - x0 + 2 * margin) / cell)))
+        self.ny = max(1, int(math.ceil((y1 - y0 + 2 * margin) / cell)))
+        self.cell_start, self.cell_edges = _bucket(edges, self.x0, self.y0, self.cell,
+                                                   self.nx, self.ny)
+        self.clearance = _clearance(edges, self.wall, self.x0, self.y0, self.cell, self.nx,
+                                    self.ny)
+
+    @property
+    def args(self):
+        """The grid as the line-of-sight kernels take it."""
+        return (self.x0, self.y0, self.cell, self.nx, self.ny, self.cell_start, self.cell_edges,
+                self.edges, self.wall, self.clearance)
+
+
+def _bucket(edges, x0, y0, cell, nx, ny):
+    """Cells overlapped by each edge's bounding box, as CSR (conservative, exact enough)."""
+    if len(edges) == 0:
+        return np.zeros(nx * ny + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    ex0 = np.minimum(edges[:, 0], edges[:, 2])
+    ex1 = np.maximum(edges[:, 0], edges[:, 2])
+    ey0 = np.minimum(edges[:, 1], edges[:, 3])
+    ey1 = np.maximum(edges[:, 1], edges[:, 3])
+    ix0 = np.clip(np.floor((ex0 - x0) / cell).astype(np.int64), 0, nx - 1)
+    ix1 = np.clip(np.floor((ex1 - x0) / cell).astype(np.int64), 0, nx - 1)
+    iy0 = np.clip(np.floor((ey0 - y0) / cell).astype(np.int64), 0, ny - 1)
+    iy1 = np.clip(np.floor((ey1 - y0) / cell).astype(np.int64), 0, ny - 1)
+    cells, owners = [], []
+    for e in range(len(edges)):
+        gx, gy = np.meshgrid(np.arange(ix0[e], ix1[e] + 1), np.arange(iy0[e], iy1[e] + 1))
+        c = (gy * nx + gx).ravel()
+        cells.append(c)
+        owners.append(np.full(len(c), e, dtype=np.int64))
+    cells = np.concatenate(cells)
+    owners = np.concatenate(owners)
+    order = np.argsort(cells, kind="stable")
+    cells, owners = cells[order], owners[order]
+    start = np.zeros(nx * ny + 1, dtype=np.int64)
+    np.add.at(start, cells + 1, 1)
+    return np.cumsum(start), np.ascontiguousarray(owners)
+
+
+@numba.njit(cache=True)
+def _clearance(edges, wall, x0, y0, cell, nx, ny):
+    """Per cell, a radius that no occluding edge comes within from any point of the cell
+    (distance from the centre to the nearest edge, less half the cell's diagonal). A segment
+    that starts in cell ``c`` and is no longer than ``clearance[c]`` cannot be blocked."""
+    out = np.full(nx * ny, np.inf)
+    half_diag = cell * math.sqrt(0.5)
+    for gy in range(ny):
+        for gx in range(nx):
+            px, py = x0 + (gx + 0.5) * cell, y0 + (gy + 0.5) * cell
+            best = np.inf
+            for e in range(edges.shape[0]):
+                if wall[e]:
+                    continue
+                ax, ay = edges[e, 0], edges[e, 1]
+                sx, sy = edges[e, 2] - ax, edges[e, 3] - ay
+                ll = sx * sx + sy * sy
+                t = 0.0 if ll == 0.0 else ((px - ax) * sx + (py - ay) * sy) / ll
+                t = min(1.0, max(0.0, t))
+                qx, qy = ax + t * sx - px, ay + t * sy - py
+                best = min(best, math.sqrt(qx * qx + qy * qy))
+            out[gy * nx + gx] = max(0.0, best - half_diag)
+    return out
+
+
+# --------------------------------------------------------------------------- line of sight
+
+
+@numba.njit(cache=True, inline="always")
+def _crosses(ax, ay, bx, by, cx, cy, dx, dy):
+    """Whether segments AB and CD intersect (touching counts; collinear overlap does not)."""
+    rx, ry = bx - ax, by - ay
+    sx, sy = dx - cx, dy - cy
+    den = rx * sy - ry * sx
+    if den == 0.0:
+        return False
+    qx, qy = cx - ax, cy - ay
+    t = (qx * sy - qy * sx) / den
+    u = (qx * ry - qy * rx) / den
+    return 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0
+
+
+@numba.njit(cache=True)
+def _cell_of(v, origin, cell, n):
+    i = int(math.floor((v - origin) / cell))
+    if i < 0:
+        return 0
+    if i >= n:
+        return n - 1
+    return i
+
+
+@numba.njit(cache=True)
+def _blocked(ax, ay, bx, by, x0, y0, cell, nx, ny, cell_start, cell_edges, edges, wall):
+    fx, fy = (ax - x0) / cell, (ay - y0) / cell
+    tx, ty = (bx - x0) / cell, (by - y0) / cell
+    ix, iy = _cell_of(ax, x0, cell, nx), _cell_of(ay, y0, cell, ny)
+    jx, jy = _cell_of(bx, x0, cell, nx), _cell_of(by, y0, cell, ny)
+    ddx, ddy = tx - fx, ty - fy
+    sx = 1 if ddx > 0 else -1
+    sy = 1 if ddy > 0 else -1
+    if ddx != 0.0:
+        tmx = ((ix + (1 if sx > 0 else 0)) - fx) / ddx
+        tdx = abs(1.0 / ddx)
+    else:
+        tmx, tdx = np.inf, np.inf
+    if ddy != 0.0:
+        tmy = ((iy + (1 if sy > 0 else 0)) - fy) / ddy
+        tdy = abs(1.0 / ddy)
+    else:
+        tmy, tdy = np.inf, np.inf
+    steps = abs(jx - ix) + abs(jy - iy)
+    for _ in range(steps + 1):
+        c = iy * nx + ix
+        for k in range(cell_start[c], cell_start[c + 1]):
+            e = cell_edges[k]
+            if wall[e]:
+                continue
+            if _crosses(ax, ay, bx, by, edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]):
+                return True
+        if tmx < tmy:
+            ix += sx
+            tmx += tdx
+        else:
+            iy += sy
+            tmy += tdy
+        if ix < 0 or ix >= nx or iy < 0 or iy >= ny:
+            break
+    return False
+
+
+@_threaded(0, PARALLEL_MIN_ROBOTS)
+def segments_clear(a, b, x0, y0, cell, nx, ny, cell_start, cell_edges, edges, wall, clearance):
+    """For segments ``a[k] -> b[k]`` ``(K, 2)``: True where no obstacle edge crosses it."""
+    k_total = a.shape[0]
+    out = np.empty(k_total, dtype=np.bool_)
+    for k in prange(k_total):
+        ax, ay, bx, by = a[k, 0], a[k, 1], b[k, 0], b[k, 1]
+        c = _cell_of(ay, y0, cell, ny) * nx + _cell_of(ax, x0, cell, nx)
+        if math.hypot(bx - ax, by - ay) <= clearance[c]:
+            out[k] = True
+        else:
+            out[k] = not _blocked(ax, ay, bx, by, x0, y0, cell, nx, ny, cell_start, cell_edges,
+                                  edges, wall)
+    return out
+
+
+# --------------------------------------------------------------------------- proximity rays
+
+
+@_threaded(0, PARALLEL_MIN_ROBOTS)
+def proximity_edges(pos, heading, radius, reach, x0, y0, cell, nx, ny, cell_start, cell_edges,
+                    edges, out):
+    """Each robot's 24 rays (cast from its centre, angles ``heading + RAY_OFFSET + k *
+    RAY_SPACING``) against the edges within ``radius + reach``; ``out[i, k]`` is lowered to
+    the distance from the body's edge to the nearest hit (0 when the edge cuts the body)."""
+    n = pos.shape[0]
+    lim = radius + reach
+    for i in prange(n):
+        cx, cy = pos[i, 0], pos[i, 1]
+        gx0 = _cell_of(cx - lim, x0, cell, nx)
+        gx1 = _cell_of(cx + lim, x0, cell, nx)
+        gy0 = _cell_of(cy - lim, y0, cell, ny)
+        gy1 = _cell_of(cy + lim, y0, cell, ny)
+        for gy in range(gy0, gy1 + 1):
+            for gx in range(gx0, gx1 + 1):
+                c = gy * nx + gx
+                for kk in range(cell_start[c], cell_start[c + 1]):
+                    e = cell_edges[kk]
+                    ax, ay, bx, by = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]
+                    # reject edges farther than the rays reach
+                    sx, sy = bx - ax, by - ay
+                    ll = sx * sx + sy * sy
+                    t = 0.0 if ll == 0.0 else ((cx - ax) * sx + (cy - ay) * sy) / ll
+                    t = min(1.0, max(0.0, t))
+                    qx, qy = ax + t * sx - cx, ay + t * sy - cy
+                    if qx * qx + qy * qy > lim * lim:
+                        continue
+                    for r in range(N_RAYS):
+                        ang = heading[i] + RAY_OFFSET + r * RAY_SPACING
+                        ux, uy = math.cos(ang), math.sin(ang)
+                        den = ux * sy - uy * sx
+                        if den == 0.0:
+                            continue
+                        wx, wy = ax - cx, ay - cy
+                        tr = (wx * sy - wy * sx) / den   # along the ray, from the centre
+                        te = (wx * uy - wy * ux) / den   # along the edge
+                        if 0.0 <= te <= 1.0 and 0.0 <= tr <= lim:
+                            d = max(0.0, tr - radius)
+                            if d < out[i, r]:
+                                out[i, r] = d
+
+
+@numba.njit(cache=True)
+def proximity_robots(pos, heading, i_idx, j_idx, radius, reach, out):
+    """The rays of both robots of each close pair against the other's disc (same convention
+    as :func:`proximity_edges`)."""
+    lim = radius + reach
+    for k in range(i_idx.shape[0]):
+        for side in range(2):
+            a = i_idx[k] if side == 0 else j_idx[k]
+            b = j_idx[k] if side == 0 else i_idx[k]
+            wx, wy = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1]
+            cc = wx * wx + wy * wy - radius * radius
+            for r in range(N_RAYS):
+                ang = heading[a] + RAY_OFFSET + r * RAY_SPACING
+                ux, uy = math.cos(ang), math.sin(ang)
+                bb = wx * ux + wy * uy
+                disc = bb * bb - cc
+                if disc < 0.0:
+                    continue
+                sq = math.sqrt(disc)
+                t = bb - sq
+                if t < 0.0:
+                    if bb + sq < 0.0:
+                        continue
+                    t = 0.0
+                if t <= lim:
+                    d = max(0.0, t - radius)
+                    if d < out[a, r]:
+                        out[a, r] = d
+
+
+# --------------------------------------------------------------------------- pair classification
+
+RAB_BIT = np.uint8(1)  # both alive, within range-and-bearing range
+SEES_IJ = np.uint8(2)  # robot i's camera sees robot j (j lit, within camera range)
+SEES_JI = np.uint8(4)  # robot j's camera sees robot i
+TOUCH_BIT = np.uint8(8)  # close enough for the proximity rays to reach the other's disc
+OCCLUDABLE = np.uint8(7)
+
+
+@_threaded(1, PARALLEL_MIN_PAIRS)
+def classify_pairs(pos, pairs, alive, lit, rab_range, camera_range, touch):
+    """Per unordered pair ``pairs[k] = (i, j)``: distance, world-frame angle from i to j, and
+    flag bits (``RAB_BIT``, ``SEES_IJ``, ``SEES_JI``, ``TOUCH_BIT``)."""
+    p_total = pairs.shape[0]
+    dist = np.empty(p_total, dtype=np.float64)
+    ang = np.zeros(p_total, dtype=np.float64)
+    flags = np.zeros(p_total, dtype=np.uint8)
+    for k in prange(p_total):
+        a, b = pairs[k, 0], pairs[k, 1]
+        dx, dy = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1]
+        d = math.sqrt(dx * dx + dy * dy)
+        dist[k] = d
+        f = 0
+        if d <= touch:
+            f |= TOUCH_BIT
+        if alive[a] and alive[b]:
+            if d <= rab_range:
+                f |= RAB_BIT
+            if d <= camera_range:
+                if lit[b]:
+                    f |= SEES_IJ
+                if lit[a]:
+                    f |= SEES_JI
+        if f & OCCLUDABLE:
+            ang[k] = math.atan2(dy, dx)
+        flags[k] = f
+    return dist, ang, flags
+
+
+@_threaded(1, PARALLEL_MIN_PAIRS)
+def occlude_pairs(pos, pairs, dist, flags, x0, y0, cell, nx, ny, cell_start, cell_edges, edges,
+                  wall, clearance):
+    """Clear the occludable bits of pairs whose line of sight an obstacle edge blocks (pairs
+    shorter than either end's cell clearance are clear without a walk through the grid)."""
+    keep = np.uint8(255) ^ OCCLUDABLE
+    for k in prange(pairs.shape[0]):
+        if flags[k] & OCCLUDABLE:
+            a, b = pairs[k, 0], pairs[k, 1]
+            ca = _cell_of(pos[a, 1], y0, cell, ny) * nx + _cell_of(pos[a, 0], x0, cell, nx)
+            cb = _cell_of(pos[b, 1], y0, cell, ny) * nx + _cell_of(pos[b, 0], x0, cell, nx)
+            if dist[k] <= clearance[ca] or dist[k] <= clearance[cb]:
+                continue
+            if _blocked(pos[a, 0], pos[a, 1], pos[b, 0], pos[b, 1], x0, y0, cell, nx, ny,
+                        cell_start, cell_edges, edges, wall):
+                flags[k] &= keep
+
+
+# --------------------------------------------------------------------------- receiver-major CSR
+
+
+@numba.njit(cache=True, inline="always")
+def _before(ra, sa, rb, sb):
+    return ra < rb or (ra == rb and sa < sb)
+
+
+@numba.njit(cache=True)
+def _sort_segment(rng_, snd, ang, a, b):
+    """Insertion sort of entries ``a:b`` by (range, sender), moving the three arrays together:
+    near-linear on the distance-bucketed segments :func:`pair_csr` fills."""
+    for q in range(a + 1, b):
+        r, s, g = rng_[q], snd[q], ang[q]
+        p = q
+        while p > a and _before(r, s, rng_[p - 1], snd[p - 1]):
+            rng_[p] = rng_[p - 1]
+            snd[p] = snd[p - 1]
+            ang[p] = ang[p - 1]
+            p -= 1
+        rng_[p], snd[p], ang[p] = r, s, g
+
+
+@numba.njit(cache=True, inline="always")
+def _range(dist, noise, q, use_noise):
+    return max(0.0, dist + noise[q]) if use_noise else dist
+
+
+@numba.njit(cache=True, inline="always")
+def _slot(r, rr, n_buckets, scale):
+    b = int(rr * scale)
+    return r * n_buckets + (b if b < n_buckets else n_buckets - 1)
+
+
+@_threaded(0, PARALLEL_MIN_PAIRS)
+def pair_csr(pairs, dist, ang, flags, bit_ij, bit_ji, drop, noise, x_recv, x_send, x_dist,
+             x_ang, n, heading, n_buckets, limit):
+    """Directed entries grouped by receiver and sorted by (range, sender) within each.
+
+    From each unordered pair ``k = (i, j)``: ``i <- j`` when ``flags[k] & bit_ij`` and
+    ``j <- i`` when ``flags[k] & bit_ji``, unless ``drop[2k]`` / ``drop[2k+1]`` (when ``drop``
+    is not empty); ``noise`` (empty or ``(2P,)``, same indexing) is added to the range, clipped
+    at 0. ``x_*`` are extra entries (the camera's landmarks). Ranges are ``<= limit``.
+
+    A counting sort by (receiver, range bucket) -- ``n_buckets`` buckets of ``limit /
+    n_buckets`` -- places the entries in pair order (the k-d tree's, which keeps the writes
+    local), leaving an insertion sort little to do. Returns ``start (n+1)``, ``receiver``,
+    ``sender`` (int32), ``range`` and ``bearing`` (receiver's frame, (-pi, pi])."""
+    p_total = pairs.shape[0]
+    use_drop = drop.shape[0] > 0
+    use_noise = noise.shape[0] > 0
+    nb = n * n_buckets
+    scale = n_buckets / limit
+    cnt = np.zeros(nb + 1, dtype=np.int64)
+    for k in range(p_total):
+        f = flags[k]
+        if f & bit_ij and not (use_drop and drop[2 * k]):
+            cnt[_slot(pairs[k, 0], _range(dist[k], noise, 2 * k, use_noise), n_buckets,
+                      scale) + 1] += 1
+        if f & bit_ji and not (use_drop and drop[2 * k + 1]):
+            cnt[_slot(pairs[k, 1], _range(dist[k], noise, 2 * k + 1, use_noise), n_buckets,
+                      scale) + 1] += 1
+    for k in range(x_recv.shape[0]):
+        cnt[_slot(x_recv[k], x_dist[k], n_buckets, scale) + 1] += 1
+    for q in range(nb):
+        cnt[q + 1] += cnt[q]
+    m = cnt[nb]
+    start = np.empty(n + 1, dtype=np.int64)
+    for r in range(n):
+        start[r] = cnt[r * n_buckets]
+    start[n] = m
+    o_send = np.empty(m, dtype=np.int32)
+    o_range = np.empty(m, dtype=np.float64)
+    o_ang = np.empty(m, dtype=np.float64)
+    for k in range(p_total):
+        f = flags[k]
+        if f & bit_ij and not (use_drop and drop[2 * k]):
+            rr = _range(dist[k], noise, 2 * k, use_noise)
+            q = _slot(pairs[k, 0], rr, n_buckets, scale)
+            p = cnt[q]
+            cnt[q] += 1
+            o_send[p] = pairs[k, 1]
+            o_range[p] = rr
+            o_ang[p] = ang[k]
+        if f & bit_ji and not (use_drop and drop[2 * k + 1]):
+            rr = _range(dist[k], noise, 2 * k + 1, use_noise)
+            q = _slot(pairs[k, 1], rr, n_buckets, scale)
+            p = cnt[q]
+            cnt[q] += 1
+            o_send[p] = pairs[k, 0]
+            o_range[p] = rr
+            o_ang[p] = ang[k] + math.pi
+    for k in range(x_recv.shape[0]):
+        q = _slot(x_recv[k], x_dist[k], n_buckets, scale)
+        p = cnt[q]
+        cnt[q] += 1
+        o_send[p] = x_send[k]
+        o_range[p] = x_dist[k]
+        o_ang[p] = x_ang[k]
+    o_recv = np.empty(m, dtype=np.int32)
+    two_pi = 2.0 * math.pi
+    for r in prange(n):
+        a, b = start[r], start[r + 1]
+        if b - a > 1:
+            _sort_segment(o_range, o_send, o_ang, a, b)
+        h = heading[r]
+        for p in range(a, b):
+            o_recv[p] = r
+            x = o_ang[p] - h  # within (-3 pi, 3 pi): wrap to (-pi, pi]
+            while x > math.pi:
+                x -= two_pi
+            while x <= -math.pi:
+                x += two_pi
+            o_ang[p] = x
+    return start, o_recv, o_send, o_range, o_ang
+
+
+def buckets_for(entries: int, n: int) -> int:
+    """Range buckets per receiver for :func:`pair_csr`: about three entries per bucket."""
+    return int(min(64, max(1, entries // max(1, 3 * n))))
+
+
+@_threaded(1, 2 * PARALLEL_MIN_PAIRS)
+def gather_rows(table, rows):
+    """``table[rows]`` for a 2-D table, in parallel."""
+    m = rows.shape[0]
+    w = table.shape[1]
+    out = np.empty((m, w), dtype=table.dtype)
+    for p in prange(m):
+        r = rows[p]
+        for c in range(w):
+            out[p, c] = table[r, c]
+    return out
+
+
+# --------------------------------------------------------------------------- light, readings
+
+
+@_threaded(0, PARALLEL_MIN_ROBOTS)
+def light_kernel(pos, heading, lx, ly, intensity, paper_model, sensor_angles):
+    """The 24 light readings per robot (formulas in :mod:`runtime.sensors`)."""
+    n = pos.shape[0]
+    k_total = sensor_angles.shape[0]
+    out = np.empty((n, k_total), dtype=np.float64)
+    two_pi = 2.0 * math.pi
+    for r in prange(n):
+        dx, dy = lx - pos[r, 0], ly - pos[r, 1]
+        x = math.sqrt(dx * dx + dy * dy)
+        if paper_model:
+            value = 1e300 if x == 0.0 else min(1e300, (intensity / x) ** 2)
+        else:
+            s = x / intensity
+            value = 0.0 if s > 2.5 else math.exp(-2.0 * s)
+        bearing = math.atan2(dy, dx) - heading[r]
+        for k in range(k_total):
+            delta = abs(math.pi - ((math.pi - (bearing - sensor_angles[k])) % two_pi))
+            scale = 1.0 - 2.0 * delta / math.pi
+            v = value * scale if scale > 0.0 else 0.0
+            out[r, k] = 1.0 if v > 1.0 else v
+    return out
+
+
+@_threaded(0, PARALLEL_MIN_ROBOTS)
+def proximity_readings(ray, saturation, a, b):
+    """ARGoS's foot-bot reading for each ray distance (``inf``: nothing hit -> 0)."""
+    n, k_total = ray.shape
+    out = np.empty((n, k_total), dtype=np.float64)
+    for r in prange(n):
+        for k in range(k_total):
+            d = ray[r, k]
+            if d == np.inf:
+                out[r, k] = 0.0
+            elif d < saturation:
+                out[r, k] = 1.0
+            else:
+                out[r, k] = min(1.0, a / (d + b))
+    return out
+
+
+# --------------------------------------------------------------------------- segment reductions
+
+
+@numba.njit(cache=True)
+def seg_first(start, mask):
+    """Per segment, the index of the first entry where ``mask`` holds (-1 when none)."""
+    n = start.shape[0] - 1
+    out = np.full(n, -1, dtype=np.int64)
+    for i in range(n):
+        for p in range(start[i], start[i + 1]):
+            if mask[p]:
+                out[i] = p
+                break
+    return out
+
+
+@numba.njit(cache=True)
+def seg_count(start, mask):
+    n = start.shape[0] - 1
+    out = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        c = 0
+        for p in range(start[i], start[i + 1]):
+            if mask[p]:
+                c += 1
+        out[i] = c
+    return out
+
+
+@numba.njit(cache=True)
+def seg_max(start, values, mask, empty):
+    """Per segment, the largest ``values[p]`` where ``mask[p]`` (``empty`` when none)."""
+    n = start.shape[0] - 1
+    out = np.full(n, empty, dtype=np.float64)
+    for i in range(n):
+        found = False
+        best = -np.inf
+        for p in range(start[i], start[i + 1]):
+            if mask[p] and (not found or values[p] > best):
+                best = values[p]
+                found = True
+        if found:
+            out[i] = best
+    return out
+
+
+@numba.njit(cache=True)
+def seg_repel(start, mask, bearing):
+    """Per segment, the sum of unit vectors pointing away from each masked entry's bearing."""
+    n = start.shape[0] - 1
+    out = np.zeros((n, 2), dtype=np.float64)
+    for i in range(n):
+        for p in range(start[i], start[i + 1]):
+            if mask[p]:
+                out[i, 0] -= math.cos(bearing[p])
+                out[i, 1] -= math.sin(bearing[p])
+    return out

@@ -1,0 +1,68 @@
+"""Counter-based randomness: a draw is a pure function of (seed, stream, tick, key).
+
+Nothing here holds state, so a robot's draws do not depend on which other robots were evaluated,
+in which order, or in which process: the same ``(seed, stream, tick, robot)`` always gives the
+same bits. Keys are chained through splitmix64's finaliser (Steele, Lea & Flood, "Fast
+splittable pseudorandom number generators", OOPSLA 2014), on ``uint64`` numpy arrays with no
+per-robot Python.
+
+``stream`` separates independent uses (each ``chance``/``uniform``/``wander`` call site, packet
+drops, range noise, start headings); ``key`` is usually a robot id, but any non-negative integer
+works (the range-and-bearing model keys a draw by the ordered pair ``sender << 32 | receiver``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
+_TO_UNIT = 1.0 / 9007199254740992.0  # 2**-53
+
+# Streams the runtime itself uses; call sites in controllers get small ints from the interpreter,
+# so the runtime's own streams sit far above them.
+STREAM_HEADING = 1 << 40
+STREAM_RAB_DROP = (1 << 40) + 1
+STREAM_RAB_NOISE = (1 << 40) + 2
+
+
+def _u64(x) -> np.ndarray:
+    a = np.asarray(x)
+    if a.dtype != np.uint64:
+        # int64 -> uint64 keeps the bits (two's complement) for negative keys as well
+        a = a.astype(np.int64, copy=False).astype(np.uint64) if a.dtype.kind in "iub" \
+            else a.astype(np.uint64)
+    return np.atleast_1d(a)
+
+
+def _mix(z: np.ndarray) -> np.ndarray:
+    """splitmix64's output function (bijective on uint64); wraps modulo 2**64 by design."""
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
+
+
+def bits(seed: int, stream: int, tick: int, keys, draw: int = 0) -> np.ndarray:
+    """64 random bits per key: ``uint64`` array shaped like ``keys``."""
+    with np.errstate(over="ignore"):
+        h = _mix(_u64(seed & 0xFFFFFFFFFFFFFFFF) + _GOLDEN)
+        h = _mix(h ^ (_u64(stream & 0xFFFFFFFFFFFFFFFF) + _GOLDEN))
+        h = _mix(h ^ (_u64(tick & 0xFFFFFFFFFFFFFFFF) + _GOLDEN))
+        if draw:
+            h = _mix(h ^ (_u64(draw) + _GOLDEN))
+        k = _u64(keys)
+        return _mix(h ^ (k * _GOLDEN + _GOLDEN))
+
+
+def uniform01(seed: int, stream: int, tick: int, robots, draw: int = 0) -> np.ndarray:
+    """Uniform ``float64`` in [0, 1) for each key (the top 53 bits of :func:`bits`)."""
+    return (bits(seed, stream, tick, robots, draw) >> _S11).astype(np.float64) * _TO_UNIT
+
+
+def normal(seed: int, stream: int, tick: int, robots) -> np.ndarray:
+    """Standard normal ``float64`` for each key (Box-Muller on two independent draws)."""
+    u1 = uniform01(seed, stream, tick, robots, draw=1)
+    u2 = uniform01(seed, stream, tick, robots, draw=2)
+    return np.sqrt(-2.0 * np.log1p(-u1)) * np.cos(2.0 * np.pi * u2)

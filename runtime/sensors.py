@@ -1,0 +1,353 @@
+"""The foot-bot's sensors, after ARGoS's models, computed for every robot at once.
+
+Angles are radians in the robot's frame: 0 straight ahead, counter-clockwise (left) positive,
+in (-pi, pi]. Distances are metres (ARGoS reports the camera's and range-and-bearing's in cm).
+
+Proximity (ARGoS ``footbot_proximity``, ``footbot_proximity_default_sensor.cpp``)
+    24 rays at angles ``pi/24 + k * pi/12`` (``k = 0..23``), from the body's edge (radius
+    0.085036758 m) out to 0.1 m beyond it; they hit walls, obstacles and other robots. With
+    ``d`` the distance from the body's edge to the nearest hit, ARGoS's foot-bot calibration
+    gives the reading::
+
+        R(d) = 1                              if d < 0.009889556
+        R(d) = 0.0100527 / (d + 0.000163144)  otherwise, and 0 when the ray hits nothing
+
+    clamped to [0, 1] (about 0.1 at the 10 cm limit, 1 at contact). An edge or robot that
+    overlaps the body (a contact inside the collision slop) reads 1.
+
+Light (ARGoS ``footbot_light`` ``rot_z_only``), two switchable models (``light_model``)
+    Each light (here the arena's one light, at ``arena.light_position`` with intensity
+    ``arena.light_intensity``; not occluded, as it hangs above the arena) gives a raw value
+    ``v`` from the distance ``x`` between the robot's centre and the light:
+
+    * ``"argos"`` (what ARGoS's code computes): ``v = exp(-2 x / I)`` for ``x / I <= 2.5``,
+      else 0;
+    * ``"paper"`` (ARGoS's documentation and the paper's Eq. 1): ``v = (I / x)^2``.
+
+    As in ARGoS's code, ``v`` is spread over the sensors (at the proximity rays' angles) within
+    90 degrees of the light's bearing ``b``, scaled linearly by the angular distance: sensor ``k``
+    reads ``v * max(0, 1 - 2 |b - a_k| / pi)`` (13 of the 24 sensors see a light), clamped
+    to [0, 1].
+
+Omnidirectional camera (ARGoS ``colored_blob_omnidirectional_camera``)
+    One blob per other robot whose LED is not black (``palette.OFF``), at the robot's centre,
+    plus two landmarks: the goal marker at ``arena.goal`` (``palette.GOAL``) and the nest beacon
+    (``palette.NEST``) at the nest's centroid (where the arena's light hangs by default), each
+    within ``camera_range`` of the robot's centre. Obstacles occlude blobs; robots do not (the
+    camera looks down on the LED rings from above the robots). ARGoS sees each of a robot's
+    LEDs; a controller here sees one blob per robot.
+
+Range and bearing (ARGoS ``range_and_bearing`` medium)
+    Every alive robot's payload (``rab_bytes`` bytes) reaches every other alive robot within
+    ``rab_range`` with line of sight (obstacles block it, robots do not), unless dropped with
+    probability ``rab_drop``; ``rab_noise`` adds gaussian noise of that standard deviation (m)
+    to the range only (ARGoS also perturbs the direction). Draws come from
+    :mod:`runtime.rng`, keyed by (seed, tick, sender, receiver).
+
+Ground: ``on_nest`` from ``arena.nest_contains``. Positioning: exact pose.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from functools import cached_property
+from time import perf_counter
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from fsmlang import palette
+from runtime import kernels, rng
+from runtime.kernels import N_RAYS, RAY_OFFSET, RAY_SPACING, EdgeGrid
+
+if TYPE_CHECKING:
+    from runtime.world import WorldConfig
+
+FOOTBOT_RADIUS = 0.085036758
+SENSOR_ANGLES = RAY_OFFSET + RAY_SPACING * np.arange(N_RAYS)
+"""Angles (robot frame) of the 24 proximity rays and of the 24 light sensors."""
+
+_PROX_SATURATION = 0.009889556
+_PROX_A = 0.0100527
+_PROX_B = 0.000163144
+_ARGOS_LIGHT_LIMIT = 2.5
+
+
+def proximity_reading(distance: np.ndarray) -> np.ndarray:
+    """ARGoS foot-bot proximity reading for distances from the body's edge (``inf``: no hit)."""
+    d = np.asarray(distance, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        r = np.where(d < _PROX_SATURATION, 1.0, _PROX_A / (d + _PROX_B))
+    r[~np.isfinite(d)] = 0.0
+    return np.clip(r, 0.0, 1.0)
+
+
+def proximity_distance(reading: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`proximity_reading`: distance from the body's edge (0 for a saturated
+    reading, ``inf`` for 0)."""
+    r = np.asarray(reading, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        d = np.where(r >= 1.0, 0.0, _PROX_A / r - _PROX_B)
+    d[r <= 0.0] = np.inf
+    return np.maximum(d, 0.0)
+
+
+def light_readings(position: np.ndarray, heading: np.ndarray, light_position, intensity: float,
+                   model: str = "argos") -> np.ndarray:
+    """The 24 light readings ``(N, 24)`` for one light (see the module docstring)."""
+    pos = np.asarray(position, dtype=np.float64).reshape(-1, 2)
+    to_light = np.asarray(light_position, dtype=np.float64) - pos
+    x = np.hypot(to_light[:, 0], to_light[:, 1])
+    if model == "argos":
+        scaled = x / intensity
+        value = np.where(scaled > _ARGOS_LIGHT_LIMIT, 0.0, np.exp(-2.0 * scaled))
+    elif model == "paper":
+        with np.errstate(divide="ignore"):
+            value = np.minimum((intensity / x) ** 2, 1e300)
+    else:
+        raise ValueError(f"unknown light model {model!r} (use 'argos' or 'paper')")
+    bearing = np.arctan2(to_light[:, 1], to_light[:, 0]) - np.asarray(heading, dtype=np.float64)
+    delta = np.abs(wrap(bearing[:, None] - SENSOR_ANGLES[None, :]))
+    scale = np.maximum(0.0, 1.0 - 2.0 * delta / np.pi)
+    return np.clip(value[:, None] * scale, 0.0, 1.0)
+
+
+def wrap(angle):
+    """Angles wrapped to (-pi, pi]."""
+    a = np.asarray(angle, dtype=np.float64)
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+
+# --------------------------------------------------------------------------- percepts
+
+
+@dataclass
+class Percepts:
+    """What every robot senses in one tick (arrays over robots; blobs and messages as CSR by
+    receiver: receiver ``i``'s entries are ``blob_start[i]:blob_start[i+1]``, nearest first)."""
+
+    position: np.ndarray  # (N, 2) m, world frame
+    heading: np.ndarray  # (N,) rad, world frame
+    proximity: np.ndarray  # (N, 24) in [0, 1]
+    light: np.ndarray  # (N, 24) in [0, 1]
+    on_nest: np.ndarray  # (N,) bool
+    blob_start: np.ndarray  # (N+1,) int64
+    blob_colour: np.ndarray  # (B,) int16, palette.TARGET_INDEX values
+    blob_distance: np.ndarray  # (B,) m
+    blob_angle: np.ndarray  # (B,) rad, robot frame
+    msg_start: np.ndarray  # (N+1,) int64
+    msg_receiver: np.ndarray  # (M,) int32
+    msg_sender: np.ndarray  # (M,) int32
+    msg_range: np.ndarray  # (M,) m
+    msg_bearing: np.ndarray  # (M,) rad, receiver's frame
+    msg_data: np.ndarray  # (M, nbytes) uint8
+
+    @property
+    def n(self) -> int:
+        return len(self.position)
+
+    @cached_property
+    def blob_receiver(self) -> np.ndarray:
+        """(B,) int32: the receiver of each blob."""
+        return np.repeat(np.arange(self.n, dtype=np.int32), np.diff(self.blob_start))
+
+    @classmethod
+    def build(cls, n: int, *, position=None, heading=None, proximity=None, light=None,
+              on_nest=None, blobs=(), messages=(), nbytes: int = 10) -> Percepts:
+        """Percepts from plain lists, for tests and tools: ``blobs`` of ``(receiver, colour,
+        distance, angle)``, ``messages`` of ``(receiver, sender, range, bearing, data)`` (data:
+        up to ``nbytes`` ints). Missing arrays are zeros (no proximity, no light, off nest)."""
+        pos = np.zeros((n, 2)) if position is None else np.asarray(position, np.float64).reshape(n, 2)
+        hd = np.zeros(n) if heading is None else np.broadcast_to(np.asarray(heading, np.float64), (n,)).copy()
+        prox = np.zeros((n, N_RAYS)) if proximity is None else np.asarray(proximity, np.float64)
+        lt = np.zeros((n, N_RAYS)) if light is None else np.asarray(light, np.float64)
+        nest = np.zeros(n, bool) if on_nest is None else np.broadcast_to(np.asarray(on_nest, bool), (n,)).copy()
+
+        b = sorted(blobs, key=lambda e: (e[0], e[2]))
+        b_recv = np.array([e[0] for e in b], dtype=np.int64)
+        blob_start = np.searchsorted(b_recv, np.arange(n + 1)).astype(np.int64)
+
+        m = sorted(messages, key=lambda e: (e[0], e[2]))
+        m_recv = np.array([e[0] for e in m], dtype=np.int64)
+        data = np.zeros((len(m), nbytes), dtype=np.uint8)
+        for k, e in enumerate(m):
+            row = list(e[4]) if len(e) > 4 else []
+            data[k, :len(row)] = row
+        return cls(
+            position=pos, heading=hd, proximity=prox, light=lt, on_nest=nest,
+            blob_start=blob_start,
+            blob_colour=np.array([e[1] for e in b], dtype=np.int16),
+            blob_distance=np.array([e[2] for e in b], dtype=np.float64),
+            blob_angle=np.array([e[3] for e in b], dtype=np.float64),
+            msg_start=np.searchsorted(m_recv, np.arange(n + 1)).astype(np.int64),
+            msg_receiver=m_recv.astype(np.int32),
+            msg_sender=np.array([e[1] for e in m], dtype=np.int32),
+            msg_range=np.array([e[2] for e in m], dtype=np.float64),
+            msg_bearing=np.array([e[3] for e in m], dtype=np.float64),
+            msg_data=data,
+        )
+
+
+# --------------------------------------------------------------------------- sensing
+
+_GRIDS: dict[tuple, EdgeGrid] = {}
+
+
+def edge_grid(arena, cell: float = 0.5) -> EdgeGrid:
+    """The arena's edges (obstacles, then the 4 outer walls) in a uniform grid; cached per
+    arena geometry."""
+    edges = np.ascontiguousarray(arena.edges(), dtype=np.float64)
+    n_obstacle = len(arena.obstacle_edges())
+    key = (hashlib.sha1(edges.tobytes()).hexdigest(), n_obstacle, float(arena.width),
+           float(arena.height), float(cell))
+    grid = _GRIDS.get(key)
+    if grid is None:
+        wall = np.zeros(len(edges), dtype=bool)
+        wall[n_obstacle:] = True
+        grid = EdgeGrid(edges, wall, (0.0, 0.0, float(arena.width), float(arena.height)), cell)
+        if len(_GRIDS) > 64:
+            _GRIDS.clear()
+        _GRIDS[key] = grid
+    return grid
+
+
+def nest_beacon(arena) -> tuple[float, float]:
+    """Where the camera sees the nest: the nest polygon's centroid."""
+    c = getattr(arena, "nest_centroid", None)
+    if c is not None:
+        return (float(c[0]), float(c[1]))
+    v = np.asarray(arena.nest, dtype=np.float64)
+    x, y = v[:, 0], v[:, 1]
+    xs, ys = np.roll(x, -1), np.roll(y, -1)
+    cross = x * ys - xs * y
+    a = cross.sum() / 2.0
+    return (float(((x + xs) * cross).sum() / (6 * a)), float(((y + ys) * cross).sum() / (6 * a)))
+
+
+class Sensing:
+    """All sensors of a swarm in one arena; :meth:`sense` fills a :class:`Percepts`."""
+
+    def __init__(self, arena, config: WorldConfig, seed: int):
+        self.arena = arena
+        self.config = config
+        self.seed = int(seed)
+        self.grid = edge_grid(arena, config.edge_cell)
+        self.landmarks = np.array([arena.goal, nest_beacon(arena)], dtype=np.float64)
+        self.landmark_colours = np.array([palette.GOAL, palette.NEST], dtype=np.int16)
+        self.light_position = np.asarray(arena.light_position, dtype=np.float64)
+        self.light_intensity = float(arena.light_intensity)
+
+    def sense(self, position, heading, alive, leds, payload, tick: int,
+              timings: dict[str, float] | None = None) -> Percepts:
+        cfg = self.config
+        timings = {} if timings is None else timings
+        pos = np.ascontiguousarray(position, dtype=np.float64)
+        hd = np.ascontiguousarray(heading, dtype=np.float64)
+        n = len(pos)
+        alive = np.asarray(alive, dtype=bool)
+        leds = np.asarray(leds).astype(np.int16, copy=True)
+        leds[~alive] = palette.OFF
+        payload = np.ascontiguousarray(payload, dtype=np.uint8).reshape(n, cfg.rab_bytes)
+        reach = FOOTBOT_RADIUS + cfg.proximity_range
+        touch = FOOTBOT_RADIUS + reach
+
+        # -- neighbour pairs from a k-d tree ---------------------------------------------
+        t0 = perf_counter()
+        r_pair = max(cfg.rab_range, cfg.camera_range, touch)
+        if n > 1:
+            pairs = np.ascontiguousarray(
+                cKDTree(pos).query_pairs(r_pair, output_type="ndarray"), dtype=np.int64)
+        else:
+            pairs = np.zeros((0, 2), dtype=np.int64)
+        lit = leds != palette.OFF
+        d, ang, flags = kernels.classify_pairs(pos, pairs, alive, lit, float(cfg.rab_range),
+                                               float(cfg.camera_range), touch)
+        to_lm = self.landmarks[None, :, :] - pos[:, None, :]  # (N, 2 landmarks, 2)
+        lm_d = np.hypot(to_lm[..., 0], to_lm[..., 1])
+        lm_seen = alive[:, None] & (lm_d <= cfg.camera_range)
+        t1 = perf_counter()
+        timings["pairs"] = timings.get("pairs", 0.0) + t1 - t0
+
+        # -- line of sight through the obstacle-edge grid ---------------------------------
+        if cfg.line_of_sight and self.grid.has_occluders:
+            kernels.occlude_pairs(pos, pairs, d, flags, *self.grid.args)
+            for g in range(len(self.landmarks)):
+                idx = np.flatnonzero(lm_seen[:, g])
+                if len(idx):
+                    ends = np.repeat(self.landmarks[g:g + 1], len(idx), axis=0)
+                    ok = kernels.segments_clear(np.ascontiguousarray(pos[idx]), ends,
+                                                *self.grid.args)
+                    lm_seen[idx[~ok], g] = False
+        t2 = perf_counter()
+        timings["line_of_sight"] = timings.get("line_of_sight", 0.0) + t2 - t1
+
+        # -- range and bearing ------------------------------------------------------------
+        none_i, none_f = np.zeros(0, np.int64), np.zeros(0)
+        drop = np.zeros(0, dtype=bool)
+        noise = none_f
+        if cfg.rab_drop > 0.0 or cfg.rab_noise > 0.0:
+            # draws keyed by the directed pair: entry 2k is i <- j, entry 2k+1 is j <- i
+            ui, uj = pairs[:, 0].astype(np.uint64), pairs[:, 1].astype(np.uint64)
+            keys = np.empty(2 * len(pairs), dtype=np.uint64)
+            keys[0::2] = (uj << np.uint64(32)) | ui
+            keys[1::2] = (ui << np.uint64(32)) | uj
+            if cfg.rab_drop > 0.0:
+                drop = rng.uniform01(self.seed, rng.STREAM_RAB_DROP, tick, keys) < cfg.rab_drop
+            if cfg.rab_noise > 0.0:
+                noise = rng.normal(self.seed, rng.STREAM_RAB_NOISE, tick, keys) * cfg.rab_noise
+        rab_limit = float(cfg.rab_range) + (8.0 * cfg.rab_noise if cfg.rab_noise > 0 else 0.0)
+        m_start, m_recv, m_send, m_range, m_bearing = kernels.pair_csr(
+            pairs, d, ang, flags, kernels.RAB_BIT, kernels.RAB_BIT, drop, noise,
+            none_i, none_i, none_f, none_f, n, hd, kernels.buckets_for(2 * len(pairs), n),
+            max(rab_limit, 1e-9))
+        m_data = kernels.gather_rows(payload, m_send)
+
+        # -- camera blobs (robots, then the landmarks as senders n, n+1) --------------------
+        lm_r, lm_g = np.nonzero(lm_seen)
+        cam_share = min(1.0, (cfg.camera_range / r_pair) ** 2) if r_pair > 0 else 1.0
+        b_start, _, b_src, b_dist, b_angle = kernels.pair_csr(
+            pairs, d, ang, flags, kernels.SEES_IJ, kernels.SEES_JI, np.zeros(0, dtype=bool),
+            none_f, lm_r.astype(np.int64), (n + lm_g).astype(np.int64),
+            np.ascontiguousarray(lm_d[lm_r, lm_g]),
+            np.ascontiguousarray(np.arctan2(to_lm[lm_r, lm_g, 1], to_lm[lm_r, lm_g, 0])), n, hd,
+            kernels.buckets_for(int(2 * len(pairs) * cam_share), n),
+            max(float(cfg.camera_range), 1e-9))
+        b_colour = np.concatenate([leds, self.landmark_colours])[b_src]
+
+        # -- proximity, light, ground -----------------------------------------------------
+        ray = np.full((n, N_RAYS), np.inf)
+        g = self.grid
+        kernels.proximity_edges(pos, hd, FOOTBOT_RADIUS, cfg.proximity_range, g.x0, g.y0, g.cell,
+                                g.nx, g.ny, g.cell_start, g.cell_edges, g.edges, ray)
+        close = np.flatnonzero(flags & kernels.TOUCH_BIT)
+        if len(close):
+            kernels.proximity_robots(pos, hd, pairs[close, 0], pairs[close, 1], FOOTBOT_RADIUS,
+                                     cfg.proximity_range, ray)
+        proximity = kernels.proximity_readings(ray, _PROX_SATURATION, _PROX_A, _PROX_B)
+        if cfg.light_model not in ("argos", "paper"):
+            raise ValueError(f"unknown light model {cfg.light_model!r} (use 'argos' or 'paper')")
+        light = kernels.light_kernel(pos, hd, float(self.light_position[0]),
+                                     float(self.light_position[1]), self.light_intensity,
+                                     cfg.light_model == "paper", SENSOR_ANGLES)
+        on_nest = np.asarray(self.arena.nest_contains(pos), dtype=bool)
+        timings["sensing"] = timings.get("sensing", 0.0) + perf_counter() - t2
+
+        return Percepts(
+            position=pos.copy(), heading=hd.copy(), proximity=proximity, light=light,
+            on_nest=on_nest, blob_start=b_start, blob_colour=b_colour, blob_distance=b_dist,
+            blob_angle=b_angle, msg_start=m_start, msg_receiver=m_recv, msg_sender=m_send,
+            msg_range=m_range, msg_bearing=m_bearing, msg_data=m_data,
+        )
+
+
+def ray_angles_world(heading: np.ndarray) -> np.ndarray:
+    """(N, 24) world-frame angles of each robot's rays/light sensors."""
+    return np.asarray(heading, dtype=np.float64)[:, None] + SENSOR_ANGLES[None, :]
+
+
+__all__ = [
+    "FOOTBOT_RADIUS", "SENSOR_ANGLES", "Percepts", "Sensing", "edge_grid", "light_readings",
+    "nest_beacon", "proximity_distance", "proximity_reading", "ray_angles_world", "wrap",
+]

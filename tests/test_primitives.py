@@ -1,0 +1,290 @@
+"""The runtime's primitives: the registry matches the catalogue, and values on hand-built
+percepts."""
+
+from __future__ import annotations
+
+import inspect
+import math
+
+import numpy as np
+import pytest
+
+from fsmlang import palette
+from fsmlang.catalogue import PRIMITIVES
+from runtime.primitives import IMPLEMENTATIONS, Context, pose_targets
+from runtime.sensors import SENSOR_ANGLES, Percepts
+
+T = palette.TARGET_INDEX
+RED, BLUE, WHITE = T["red"], T["blue"], T["white"]
+GOAL, NEST = T["goal"], T["nest"]
+
+
+def bit(*indices):
+    return sum(1 << i for i in indices)
+
+
+def ctx_for(percepts, tick=0, seed=1, **kw):
+    return Context(percepts=percepts, tick=tick, seed=seed, n=percepts.n, **kw)
+
+
+def call(name, ctx, **args):
+    out = IMPLEMENTATIONS[name](ctx, **args)
+    kind = PRIMITIVES[name].kind
+    assert out.shape == ((ctx.n,) if kind == "query" else (ctx.n, 2)), name
+    return out
+
+
+# --------------------------------------------------------------------------- the registry
+
+
+def test_registry_matches_catalogue_exactly():
+    assert set(IMPLEMENTATIONS) == set(PRIMITIVES)
+
+
+@pytest.mark.parametrize("name", sorted(PRIMITIVES))
+def test_signature_matches_catalogue(name):
+    params = list(inspect.signature(IMPLEMENTATIONS[name]).parameters.values())
+    assert params[0].name == "ctx"
+    declared = {p.name: p for p in params[1:] if p.name != "stream"}
+    args = PRIMITIVES[name].args
+    assert set(declared) == {a.name for a in args}
+    for a in args:
+        has_default = declared[a.name].default is not inspect.Parameter.empty
+        assert has_default == a.optional, (name, a.name)
+
+
+def test_every_primitive_runs_on_empty_percepts():
+    p = Percepts.build(3)
+    ctx = ctx_for(p)
+    values = {"target": bit(RED), "a": 1.0, "b": 2.0, "x": 1.5, "p": 0.5, "low": 0.0, "high": 1.0,
+              "where": np.zeros(0, bool), "field": np.zeros(0), "distance": 0.5,
+              "spread": 0.1, "within": 0.5}
+    for name, prim in PRIMITIVES.items():
+        args = {a.name: values[a.name] for a in prim.args}
+        if name == "align":
+            args = {"a": bit(RED), "b": bit(BLUE)}
+        call(name, ctx, **args)
+
+
+# --------------------------------------------------------------------------- scalars
+
+
+def test_time_id_arithmetic():
+    p = Percepts.build(3)
+    ctx = ctx_for(p, tick=25, time_in_state=np.array([0.0, 1.5, 3.0]),
+                  ticks_in_state=np.array([0, 15, 30]))
+    assert list(call("time", ctx)) == [2.5, 2.5, 2.5]
+    assert list(call("time_in_state", ctx)) == [0.0, 1.5, 3.0]
+    assert list(call("ticks_in_state", ctx)) == [0, 15, 30]
+    assert list(call("id", ctx)) == [0.0, 1.0, 2.0]
+    assert list(call("min", ctx, a=np.array([1.0, 5.0, 3.0]), b=2.0)) == [1.0, 2.0, 2.0]
+    assert list(call("max", ctx, a=np.array([1.0, 5.0, 3.0]), b=2.0)) == [2.0, 5.0, 3.0]
+    assert list(call("abs", ctx, a=np.array([-1.0, 5.0, -0.5]))) == [1.0, 5.0, 0.5]
+    assert list(call("ceil", ctx, x=1.2)) == [2.0, 2.0, 2.0]
+    assert list(call("floor", ctx, x=np.array([1.7, -0.2, 3.0]))) == [1.0, -1.0, 3.0]
+
+
+def test_chance_and_uniform_are_seeded_per_site():
+    p = Percepts.build(2000)
+    ctx = ctx_for(p, tick=4)
+    a = call("chance", ctx, p=0.3, stream=1)
+    assert np.array_equal(a, call("chance", ctx, p=0.3, stream=1))
+    assert not np.array_equal(a, call("chance", ctx, p=0.3, stream=2))
+    assert 0.25 < a.mean() < 0.35
+    u = call("uniform", ctx, low=2.0, high=4.0, stream=1)
+    assert u.min() >= 2.0 and u.max() < 4.0
+    assert not call("chance", ctx, p=0.0, stream=3).any()
+    assert call("chance", ctx, p=1.0, stream=3).all()
+    # a subset of robots draws the same values (counter-based, independent of the others)
+    sub = ctx_for(Percepts.build(3), tick=4, robots=np.array([5, 17, 1999]))
+    assert np.array_equal(call("uniform", sub, low=2.0, high=4.0, stream=1), u[[5, 17, 1999]])
+
+
+# --------------------------------------------------------------------------- proximity, light
+
+
+def test_diffuse():
+    prox = np.zeros((4, 24))
+    # robot 0: nothing -> straight; robot 1: obstacle at sensor 2 (37.5 deg left)
+    prox[1, 2] = 0.5
+    # robot 2: a faint reading within +-5 deg?  sensors sit at +-7.5 deg, so use two symmetric
+    # readings whose sum points straight ahead with |acc| < 0.1 -> still straight
+    prox[2, 0] = prox[2, 23] = 0.3
+    # robot 3: a wall touching the front six rays, |acc| = 2 (cos 7.5 + cos 22.5 + cos 37.5) / 24
+    # = 0.226 >= 0.1: head away from it (ARGoS averages over all 24 rays, so two saturated rays
+    # alone, |acc| = 0.083, would still go straight)
+    prox[3, [21, 22, 23, 0, 1, 2]] = 1.0
+    ctx = ctx_for(Percepts.build(4, proximity=prox))
+    v = call("diffuse", ctx)
+    assert v[0] == pytest.approx([1.0, 0.0])
+    a = SENSOR_ANGLES[2]
+    assert v[1] == pytest.approx([-math.cos(a), -math.sin(a)])
+    acc2 = 0.6 * math.cos(SENSOR_ANGLES[0]) / 24
+    assert acc2 < 0.1
+    assert v[2] == pytest.approx([1.0, 0.0])
+    assert v[3] == pytest.approx([-1.0, 0.0], abs=1e-12)
+
+
+def test_obstacle_near_and_light():
+    prox = np.zeros((2, 24))
+    prox[1, 5] = 0.0100527 / (0.04 + 0.000163144)  # 4 cm away
+    light = np.zeros((2, 24))
+    light[0, 6] = 0.5  # sensor 6 at 97.5 deg
+    light[0, 5] = 0.25
+    ctx = ctx_for(Percepts.build(2, proximity=prox, light=light))
+    assert list(call("obstacle_near", ctx)) == [False, True]
+    assert list(call("obstacle_near", ctx, within=0.05)) == [False, True]
+    assert list(call("obstacle_near", ctx, within=0.03)) == [False, False]
+    assert list(call("light", ctx)) == [0.75, 0.0]
+    toward = call("toward_light", ctx)
+    raw = 0.5 * np.array([math.cos(SENSOR_ANGLES[6]), math.sin(SENSOR_ANGLES[6])]) + \
+        0.25 * np.array([math.cos(SENSOR_ANGLES[5]), math.sin(SENSOR_ANGLES[5])])
+    assert toward[0] == pytest.approx(raw / np.linalg.norm(raw))
+    assert list(toward[1]) == [0.0, 0.0]
+    assert call("away_from_light", ctx)[0] == pytest.approx(-raw / np.linalg.norm(raw))
+
+
+def test_on_nest():
+    ctx = ctx_for(Percepts.build(2, on_nest=[True, False]))
+    assert list(call("on_nest", ctx)) == [True, False]
+
+
+# --------------------------------------------------------------------------- camera
+
+
+def camera_ctx():
+    blobs = [
+        (0, RED, 0.8, math.pi / 2),  # robot 0: red at 0.8 m to the left
+        (0, RED, 0.3, 0.0),  # ... and red 0.3 m ahead (nearest)
+        (0, BLUE, 0.5, math.pi),  # blue behind
+        (1, GOAL, 0.2, -math.pi / 2),  # robot 1: the goal on its right
+        # robot 2 sees nothing
+    ]
+    return ctx_for(Percepts.build(3, blobs=blobs))
+
+
+def test_camera_queries():
+    ctx = camera_ctx()
+    assert list(call("camera.sees", ctx, target=bit(RED))) == [True, False, False]
+    assert list(call("camera.sees", ctx, target=bit(RED), within=0.2)) == [False, False, False]
+    assert list(call("camera.sees", ctx, target=bit(RED, GOAL), within=0.3)) == [True, True, False]
+    assert list(call("camera.count", ctx, target=bit(RED))) == [2, 0, 0]
+    assert list(call("camera.count", ctx, target=bit(RED, BLUE), within=0.6)) == [2, 0, 0]
+    assert list(call("camera.distance", ctx, target=bit(BLUE, GOAL))) == [0.5, 0.2, np.inf]
+    assert list(call("camera.bearing", ctx, target=bit(RED))) == [0.0, 0.0, 0.0]
+    assert call("camera.bearing", ctx, target=bit(BLUE, GOAL)) == pytest.approx(
+        [math.pi, -math.pi / 2, 0.0])
+
+
+def test_approach_and_repel():
+    ctx = camera_ctx()
+    assert call("approach", ctx, target=bit(RED)) == pytest.approx(
+        np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 0.0]]))
+    assert call("approach", ctx, target=bit(GOAL))[1] == pytest.approx([0.0, -1.0])
+    # repel from both reds (0.3 m ahead, 0.8 m left): (-1, 0) + (0, -1)
+    r = call("repel", ctx, target=bit(RED))
+    assert r[0] == pytest.approx([-1.0, -1.0])
+    assert r[1] == pytest.approx([0.0, 0.0])
+    assert call("repel", ctx, target=bit(RED), within=0.5)[0] == pytest.approx([-1.0, 0.0])
+
+
+def test_keep():
+    blobs = [(0, RED, 1.0, math.pi / 2), (1, RED, 0.4, math.pi / 2), (2, RED, 0.7, 0.3)]
+    ctx = ctx_for(Percepts.build(4, blobs=blobs))
+    v = call("keep", ctx, target=bit(RED), distance=0.7)
+    assert v[0] == pytest.approx([0.0, 1.0], abs=1e-12)  # too far: toward
+    assert v[1] == pytest.approx([0.0, -1.0], abs=1e-12)  # too close: away
+    assert v[2] == pytest.approx([0.0, 0.0])  # at the distance
+    assert v[3] == pytest.approx([0.0, 0.0])  # nothing seen
+    # distance may be per robot
+    v = call("keep", ctx, target=bit(RED), distance=np.array([1.5, 0.2, 0.7, 0.7]))
+    assert v[0] == pytest.approx([0.0, -1.0], abs=1e-12)
+    assert v[1] == pytest.approx([0.0, 1.0], abs=1e-12)
+
+
+def test_align():
+    # robot 0: red 1 m ahead-left at (1, 1), blue at (1, -1): nearest segment point (1, 0)
+    # robot 1: red at (2, 0) and blue at (2, 2): the segment's nearest point is the red end
+    # robot 2: on the segment already; robot 3: sees only red
+    blobs = [
+        (0, RED, math.sqrt(2), math.pi / 4), (0, BLUE, math.sqrt(2), -math.pi / 4),
+        (1, RED, 2.0, 0.0), (1, BLUE, math.sqrt(8), math.pi / 4),
+        (2, RED, 1.0, math.pi / 2), (2, BLUE, 1.0, -math.pi / 2),
+        (3, RED, 1.0, 0.0),
+    ]
+    ctx = ctx_for(Percepts.build(4, blobs=blobs))
+    v = call("align", ctx, a=bit(RED), b=bit(BLUE))
+    assert v[0] == pytest.approx([1.0, 0.0], abs=1e-12)
+    assert v[1] == pytest.approx([1.0, 0.0], abs=1e-12)
+    assert v[2] == pytest.approx([0.0, 0.0], abs=1e-9)
+    assert v[3] == pytest.approx([0.0, 0.0])
+
+
+def test_forward_hold_wander_pose():
+    p = Percepts.build(2, position=[(0.0, 0.0), (1.0, 1.0)], heading=[0.0, math.pi / 2])
+    ctx = ctx_for(p)
+    assert call("forward", ctx) == pytest.approx(np.array([[1.0, 0.0], [1.0, 0.0]]))
+    assert call("hold", ctx) == pytest.approx(np.zeros((2, 2)))
+    w0 = call("wander", ctx, spread=0.2, stream=4)
+    assert w0 == pytest.approx(np.array([[1.0, 0.0], [1.0, 0.0]]))  # starts straight ahead
+    ctx.tick = 1
+    w1 = call("wander", ctx, spread=0.2, stream=4)
+    turn = np.arctan2(w1[:, 1], w1[:, 0])
+    assert np.all(np.abs(turn) <= 0.2) and np.any(turn != 0.0)
+    assert np.array_equal(w1, call("wander", ctx, spread=0.2, stream=4))  # once per tick
+    # pose targets: robot 1 faces +y; the point (1, 3) is straight ahead, (3, 1) to its right
+    assert pose_targets(ctx, (1.0, 3.0))[1] == pytest.approx([1.0, 0.0])
+    assert pose_targets(ctx, (3.0, 1.0))[1] == pytest.approx([0.0, -1.0])
+
+
+# --------------------------------------------------------------------------- messages
+
+
+def message_ctx():
+    # robot 0 hears robot 1 (1.0 m) and robot 2 (2.0 m); robot 1 hears robot 0; robot 2 nothing
+    messages = [
+        (0, 2, 2.0, 0.5, [7, 0, 1]),
+        (0, 1, 1.0, -0.5, [3, 0, 0]),
+        (1, 0, 1.0, 2.0, [9, 1, 1]),
+    ]
+    p = Percepts.build(3, messages=messages)
+    return ctx_for(p), p
+
+
+def test_received_queries():
+    ctx, p = message_ctx()
+    assert list(p.msg_sender) == [1, 2, 0]  # sorted by receiver then range
+    field0 = p.msg_data[:, 0].astype(float)
+    flag2 = p.msg_data[:, 2] == 1
+    assert list(call("received.any", ctx, where=flag2)) == [True, True, False]
+    assert list(call("received.any", ctx, where=field0 > 5)) == [True, True, False]
+    assert list(call("received.count", ctx, where=np.ones(3, bool))) == [2, 1, 0]
+    assert list(call("received.count", ctx, where=field0 < 8)) == [2, 0, 0]
+    assert list(call("received.value", ctx, field=field0)) == [3.0, 9.0, 0.0]  # nearest sender
+    assert list(call("received.value", ctx, field=field0, where=flag2)) == [7.0, 9.0, 0.0]
+    assert list(call("received.max", ctx, field=field0)) == [7.0, 9.0, 0.0]
+    assert list(call("received.max", ctx, field=field0, where=field0 < 5)) == [3.0, 0.0, 0.0]
+    assert list(call("received.distance", ctx, where=flag2)) == [2.0, 1.0, np.inf]
+    assert list(call("received.distance", ctx, where=np.ones(3, bool))) == [1.0, 1.0, np.inf]
+
+
+# --------------------------------------------------------------------------- rng
+
+
+def test_counter_based_rng():
+    from runtime import rng
+
+    ids = np.arange(10_000)
+    u = rng.uniform01(9, 3, 17, ids)
+    assert u.dtype == np.float64 and u.min() >= 0.0 and u.max() < 1.0
+    assert abs(u.mean() - 0.5) < 0.01
+    assert np.array_equal(u, rng.uniform01(9, 3, 17, ids))  # same inputs, same bits
+    assert np.array_equal(u[[7, 3, 9000]], rng.uniform01(9, 3, 17, np.array([7, 3, 9000])))
+    for other in (rng.uniform01(10, 3, 17, ids), rng.uniform01(9, 4, 17, ids),
+                  rng.uniform01(9, 3, 18, ids)):
+        assert np.mean(other == u) < 0.001
+        assert abs(np.corrcoef(other, u)[0, 1]) < 0.05
+    z = rng.normal(9, 3, 17, ids)
+    assert abs(z.mean()) < 0.05 and abs(z.std() - 1.0) < 0.05
+    big = np.array([2**40 + 5, 2**62], dtype=np.uint64)  # pair keys are wide
+    assert np.array_equal(rng.uniform01(1, 2, 3, big), rng.uniform01(1, 2, 3, big))
