@@ -10,7 +10,10 @@ the graph — where names are read and written — is recorded in ``Usage``.
 from __future__ import annotations
 
 import difflib
+import functools
+import gc
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,7 +21,7 @@ from fsmlang import catalogue, palette
 from fsmlang import model as m
 from fsmlang import syntax as s
 from fsmlang import types as t
-from fsmlang.diagnostics import Diagnostic, has_errors
+from fsmlang.diagnostics import Diagnostic, has_errors, source_lines
 from fsmlang.parser import parse
 
 FIELD_SIZES = {"u8": 1, "u16": 2, "flag": 1, "enum": 1}
@@ -41,6 +44,9 @@ class Usage:
     state_spans: dict[str, s.Span] = field(default_factory=dict)
     transition_spans: dict[str, s.Span] = field(default_factory=dict)
     led_spans: dict[str, s.Span] = field(default_factory=dict)
+    # (sources, target) of transitions left out of the graph for an error already reported
+    # (unknown state, repeated label): the structural checks count them, so there is no cascade.
+    dropped_edges: list[tuple[tuple[str, ...], str]] = field(default_factory=list)
 
 
 @dataclass
@@ -102,6 +108,11 @@ class Builder:
         self.fields: dict[str, m.MessageField] = {}
         self.enum_members: dict[str, int] = {}
         self.sites = 0
+        self.kinds: dict[str, str] = {}  # declared name -> "parameter" | "variable" | "message field"
+        self.broken: set[str] = set()  # declared names whose declaration had an error
+        self.message_name: str | None = None
+        self.colour_context = False  # typing an LED or a camera target: unknown names are colours
+        self.included: set[Path] = set()  # every file read so far, resolved
 
     def error(self, code: str, message: str, span: s.Span, hint: str = "") -> None:
         self.diags.append(Diagnostic(code, message, span, hint))
@@ -110,6 +121,7 @@ class Builder:
     def collect(self, path: str, text: str, seen: tuple[str, ...]) -> tuple[s.Module | None, list]:
         """Parse ``path`` and return its module and its declarations with includes expanded."""
         self.sources[path] = text
+        self.included.add(Path(path).resolve())
         module, diags = parse(text, path)
         self.diags.extend(diags)
         if module is None:
@@ -120,9 +132,11 @@ class Builder:
                 self.error("E106", "a `behavior` or `fragment` header must be the first line", decl.span,
                            "move it to the top of the file")
             elif isinstance(decl, s.Include):
-                target = str((Path(path).parent / decl.path).resolve().relative_to(Path.cwd().resolve())) \
-                    if _inside_cwd(Path(path).parent / decl.path) else str(Path(path).parent / decl.path)
-                if target in seen or target in self.sources:
+                joined = Path(path).parent / decl.path
+                target = str(joined.resolve().relative_to(Path.cwd().resolve())) \
+                    if _inside_cwd(joined) else os.path.normpath(joined)
+                # compared resolved: `../x/a.fsm` from x/a.fsm is a.fsm itself, wherever the cwd is
+                if target in seen or target in self.sources or joined.resolve() in self.included:
                     self.error("E105", f"`{decl.path}` is already included", decl.span,
                                "include each file once; remove this line")
                     continue
@@ -154,6 +168,9 @@ class Builder:
         messages = [d for d in decls if isinstance(d, s.MessageDecl)]
         states = [d for d in decls if isinstance(d, s.StateDecl)]
         transitions = [d for d in decls if isinstance(d, s.TransitionDecl)]
+        if not states and (header is not None or decls):
+            self.error("E300", "the behaviour has no states", header.span if header else s.Span(path, 1, 1, 1, 2),
+                       'declare where robots start: state Exploring initial { led black }')
 
         self.declare_names(params, variables, messages)
         built_params = [p for p in (self.param(d) for d in params) if p]
@@ -191,13 +208,20 @@ class Builder:
             else:
                 seen[name] = span
                 self.usage.spans[name] = span
+                self.kinds[name] = what
 
         for p in params:
             claim(p.name, p.name_span, "parameter")
         for v in variables:
             claim(v.name, v.name_span, "variable")
         for msg in messages[:1]:
+            field_lines: dict[str, int] = {}
             for f in msg.fields:
+                if f.name in field_lines:
+                    self.error("E211", f"message field `{f.name}` is already declared (line {field_lines[f.name]})",
+                               f.name_span, "rename one of them")
+                    continue
+                field_lines[f.name] = f.name_span.line
                 claim(f.name, f.name_span, "message field")
                 for member in f.members:
                     if member in seen:
@@ -212,14 +236,17 @@ class Builder:
             return None
         typed = self.expr(d.value, const=True)
         if typed.type.kind == "error":
+            self.broken.add(d.name)
+            return None
+        if typed.type.kind not in ("quantity", "bool"):
+            self.error("E408", f"parameter `{d.name}` must be a number, quantity or boolean, not {typed.type}",
+                       d.value.span, "colours, camera targets and motions cannot be parameters; use a `var`")
+            self.broken.add(d.name)
             return None
         if typed.const is None:
             self.error("E408", f"parameter `{d.name}` must be a constant", d.value.span,
                        "write a literal such as 70cm, or arithmetic over earlier parameters")
-            return None
-        if typed.type.kind not in ("quantity", "bool"):
-            self.error("E408", f"parameter `{d.name}` must be a number, quantity or boolean", d.value.span,
-                       "colours and vectors cannot be parameters")
+            self.broken.add(d.name)
             return None
         robot = catalogue.ROBOT_PARAMETERS.get(d.name)
         if robot and typed.type.name != robot[0]:
@@ -258,6 +285,7 @@ class Builder:
         if not messages:
             return None
         msg = messages[0]
+        self.message_name = msg.name
         if not 1 <= msg.size <= MAX_MESSAGE_BYTES:
             self.error("E503", f"a message of {msg.size} bytes", msg.size_span,
                        f"the range-and-bearing payload is 1 to {MAX_MESSAGE_BYTES} bytes (ARGoS: 10)")
@@ -270,11 +298,13 @@ class Builder:
                 if f.encoding in ("flag", "enum"):
                     self.error("E410", f"a {f.encoding} field cannot have a unit", f.span,
                                "use u8 or u16 for quantities")
+                    type_, scale = (t.BOOL if f.encoding == "flag" else t.NUMBER), 1.0
             else:
                 type_ = t.BOOL if f.encoding == "flag" else t.NUMBER
                 scale = 1.0
             if f.encoding == "enum" and len(f.members) > 256:
-                self.error("E502", "an enum of more than 256 members does not fit a byte", f.span)
+                self.error("E502", f"an enum of {len(f.members)} members does not fit a byte (at most 256)", f.span,
+                           "split it into two fields")
             if f.offset + size > msg.size:
                 self.error("E501", f"`{f.name}` covers bytes {f.offset}..{f.offset + size - 1} "
                                    f"of a {msg.size}-byte message", f.span,
@@ -323,7 +353,7 @@ class Builder:
         led: m.Expr = m.Const(type="colour", targets=("black",))
         if d.leds:
             expr, span = d.leds[0]
-            typed = self.expr(expr)
+            typed = self.colour_expr(expr)
             if typed.type.kind not in ("colour", "error"):
                 hint = ("the LED shows one colour; landmarks and unions are camera targets"
                         if typed.type.kind == "target" else f"colours: {', '.join(palette.COLOURS)}")
@@ -358,6 +388,7 @@ class Builder:
                 self.error("E202", f"label `{d.label}` is already used (line {labels[d.label].line})",
                            d.label_span, "each transition has its own label; list several sources "
                            "instead: A, B -> C")
+                self.usage.dropped_edges.append(_edge(d, states))
                 continue
             labels[d.label] = d.label_span
             self.usage.transition_spans[d.label] = d.label_span
@@ -375,7 +406,9 @@ class Builder:
                                "compare it: e.g. time_in_state > 5s")
                 guard = typed.expr
             actions = self.actions(d.actions)
-            if ok:
+            if not ok:
+                self.usage.dropped_edges.append(_edge(d, states))
+            else:
                 built.append(m.Transition(label=d.label, doc=d.doc, sources=tuple(n for n, _ in d.sources),
                                           target=d.target, guard=guard, actions=actions,
                                           location=location(d.label_span)))
@@ -389,7 +422,8 @@ class Builder:
         if isinstance(a, s.If):
             cond = self.expr(a.condition)
             if cond.type.kind not in ("bool", "error"):
-                self.error("E409", f"the condition is {cond.type}, not a boolean", a.condition.span)
+                self.error("E409", f"the condition is {cond.type}, not a boolean", a.condition.span,
+                           "compare it, e.g. `if visits > 0 { ... }`")
             return m.If(condition=cond.expr, then=self.actions(a.then), otherwise=self.actions(a.otherwise))
         name = a.target
         value = self.expr(a.value)
@@ -428,6 +462,14 @@ class Builder:
         method = getattr(self, "_" + type(e).__name__.lower())
         return method(e, const, message)
 
+    def colour_expr(self, e, message: bool = False) -> _Typed:
+        """Type an LED colour or a camera target: a name that is not defined is an unknown colour."""
+        saved, self.colour_context = self.colour_context, True
+        try:
+            return self.expr(e, message=message)
+        finally:
+            self.colour_context = saved
+
     def _number(self, e: s.Number, const, message):
         if e.unit:
             type_, factor = t.UNITS[e.unit]
@@ -439,7 +481,7 @@ class Builder:
 
     def _name(self, e: s.Name, const, message):
         name = e.dotted
-        if len(e.parts) == 2 and e.parts[1] in self.fields:  # Data.field
+        if len(e.parts) == 2 and e.parts[1] in self.fields and e.parts[0] == self.message_name:  # Data.field
             name = e.parts[1]
         if name in self.params:
             self.usage.param_reads.add(name)
@@ -452,7 +494,8 @@ class Builder:
         if name in self.enum_members:
             return _const(t.NUMBER, float(self.enum_members[name]))
         if const:
-            if name in self.vars or name in self.fields or name in catalogue.PRIMITIVES:
+            if name in self.vars or name in self.fields or name in catalogue.PRIMITIVES \
+                    or self.kinds.get(name) in ("variable", "message field"):
                 self.error("E408", f"`{name}` changes at run time; here only constants may appear", e.span,
                            "use parameters and literals")
                 return _ERR
@@ -470,11 +513,23 @@ class Builder:
         if prim is not None:
             return self._call(s.Call(e, (), e.span), const, message)
         if name in self.claimed:  # declared but unusable (e.g. a parameter with an error)
+            if self.kinds.get(name) == "parameter" and name not in self.broken:
+                self.usage.param_reads.add(name)
+                self.error("E204", f"parameter `{name}` is used before its declaration "
+                                   f"(line {self.claimed[name].line})", e.span,
+                           f"parameters are read in order: move `param {name}` above this line")
             return _ERR
         known = list(self.params) + list(self.vars) + list(self.fields) + list(palette.TARGET_INDEX) \
             + list(catalogue.PRIMITIVES)
+        suggestion = _suggest(name, known)
+        colour = _suggest(name, palette.TARGET_INDEX)
+        if self.colour_context and (colour or not suggestion):
+            self.error("E205", f"no colour named `{name}`", e.span,
+                       colour or f"colours: {', '.join(palette.COLOURS)}; the camera also sees "
+                                 f"{' and '.join(palette.LANDMARKS)}")
+            return _ERR
         self.error("E204", f"`{name}` is not defined", e.span,
-                   _suggest(name, known) or "declare it with `param` or `var`, or check the spelling")
+                   suggestion or "declare it with `param` or `var`, or check the spelling")
         return _ERR
 
     def _call(self, e: s.Call, const, message):
@@ -485,7 +540,8 @@ class Builder:
                        _suggest(name, catalogue.PRIMITIVES) or "see the catalogue in the README")
             return _ERR
         if const:
-            self.error("E408", f"`{name}` is measured at run time; here only constants may appear", e.span)
+            self.error("E408", f"`{name}` is measured at run time; here only constants may appear", e.span,
+                       "use parameters and literals; measure it in an action: on entry { NAME = ... }")
             return _ERR
         bound: dict[str, s.Argument] = {}
         positional = [a for a in e.args if a.keyword is None]
@@ -538,7 +594,8 @@ class Builder:
                 typed = self.expr(s.Name((fname,), target.span), message=True)
                 field_type = typed.type
             else:
-                typed = self.expr(arg.value, message=message)
+                typed = (self.colour_expr(arg.value, message=message) if spec.type == "target"
+                         else self.expr(arg.value, message=message))
                 if spec.type == "quantity":
                     if typed.type.kind not in ("quantity", "error"):
                         self.error("E403", f"`{spec.name}` of `{name}` must be a quantity, not {typed.type}",
@@ -584,9 +641,11 @@ class Builder:
                 self.error("E400", f"cannot negate {ty}", e.span)
                 return _ERR
             value = -operand.const if operand.const is not None else None
-        if value is not None:
+        if value is not None and isinstance(operand.expr, m.Const):
             return _Typed(m.Const(type=ty.name, value=value), ty, value)
-        return _Typed(m.Unary(type=ty.name, op=e.op, operand=operand.expr), ty)
+        # Over a parameter the value is known (for declarations) but the expression stays, so
+        # that `--set` overrides reach it.
+        return _Typed(m.Unary(type=ty.name, op=e.op, operand=operand.expr), ty, value)
 
     def _binary(self, e: s.Binary, const, message):
         left = self.expr(e.left, const, message)
@@ -601,9 +660,9 @@ class Builder:
             targets = tuple(dict.fromkeys(left.expr.targets + right.expr.targets))
             return _Typed(m.Const(type="target", targets=targets), t.TARGET)
         value = _fold(op, left.const, right.const)
-        if value is not None:
+        if value is not None and isinstance(left.expr, m.Const) and isinstance(right.expr, m.Const):
             return _Typed(m.Const(type=result.name, value=value), result, value)
-        return _Typed(m.Binary(type=result.name, op=op, left=left.expr, right=right.expr), result)
+        return _Typed(m.Binary(type=result.name, op=op, left=left.expr, right=right.expr), result, value)
 
     def _binary_type(self, op, a: t.Type, b: t.Type, e) -> t.Type | None:
         q = a.kind == "quantity" and b.kind == "quantity"
@@ -619,7 +678,9 @@ class Builder:
             if (q and a == b) or (a.kind == b.kind == "vector"):
                 return a
             self.error("E400", f"cannot {'add' if op == '+' else 'subtract'} {b} {'to' if op == '+' else 'from'} {a}",
-                       e.span, _unit_hint(a, b))
+                       e.span, _unit_hint(a, b) or ("motions add to motions; weight them by plain numbers: "
+                                                    "diffuse + 0.5 * toward_light"
+                                                    if "vector" in (a.kind, b.kind) else ""))
         elif op == "*":
             if q:
                 return a.times(b)
@@ -646,7 +707,8 @@ class Builder:
         then = self.expr(e.then, const, message)
         other = self.expr(e.otherwise, const, message)
         if cond.type.kind not in ("bool", "error"):
-            self.error("E409", f"the condition is {cond.type}, not a boolean", e.condition.span)
+            self.error("E409", f"the condition is {cond.type}, not a boolean", e.condition.span,
+                       "compare it, e.g. `if visits > 0 then ...`")
             return _ERR
         if t.ERROR in (cond.type, then.type, other.type):
             return _ERR
@@ -658,9 +720,11 @@ class Builder:
             self.error("E400", f"the two branches differ: {then.type} and {other.type}", e.span,
                        "both branches need the same type")
             return _ERR
-        if cond.const is not None:
+        if cond.const is not None and isinstance(cond.expr, m.Const):
             return then if cond.const else other
-        return _Typed(m.Cond(type=result.name, condition=cond.expr, then=then.expr, otherwise=other.expr), result)
+        value = None if cond.const is None else then.const if cond.const else other.const
+        return _Typed(m.Cond(type=result.name, condition=cond.expr, then=then.expr, otherwise=other.expr),
+                      result, value)
 
 
 def _fold(op, a, b):
@@ -677,14 +741,35 @@ def _fold(op, a, b):
         return None
 
 
+_UNIT_EXAMPLES = {"length": "30cm", "duration": "5s", "speed": "10cm/s", "angle": "90deg",
+                  "angular_speed": "45deg/s"}
+
+
 def _unit_hint(a: t.Type, b: t.Type) -> str:
     if a.is_quantity and b.is_quantity:
+        for plain, other in ((a, b), (b, a)):
+            if plain == t.NUMBER and other.name in _UNIT_EXAMPLES:
+                return (f"a plain number and a {other}: give the number a unit, e.g. {_UNIT_EXAMPLES[other.name]} "
+                        f"(parameters too: param NAME = {_UNIT_EXAMPLES[other.name]})")
         return f"{a} and {b} have different units; convert one (e.g. 30cm, 90deg, 5s)"
     return ""
 
 
+def _edge(d: s.TransitionDecl, states) -> tuple[tuple[str, ...], str]:
+    """A dropped transition's edge, a misspelt state read as the state it resembles."""
+    def named(name: str) -> str:
+        close = difflib.get_close_matches(name, list(states), n=1, cutoff=0.7)
+        return name if name in states or not close else close[0]
+    return tuple(named(n) for n, _ in d.sources), named(d.target)
+
+
+@functools.lru_cache(maxsize=8)
+def _lines(text: str) -> list[str]:
+    return source_lines(text)
+
+
 def _slice(text: str, span: s.Span) -> str:
-    lines = text.splitlines()
+    lines = _lines(text)
     if span.line != span.end_line:
         return lines[span.line - 1][span.column - 1 :].strip()
     return lines[span.line - 1][span.column - 1 : span.end_column - 1]
@@ -714,11 +799,19 @@ def load(path: str, text: str | None = None) -> Compiled:
     """Build the graph of the behaviour in ``path`` (``text`` given: don't read the file)."""
     if text is None:
         text = read_source(path)
-    compiled = Builder().build(path, text)
-    if compiled.graph is not None:
-        from fsmlang.checks import run_checks
+    # Parsing and building allocate many small objects and free none of them meanwhile: the
+    # cyclic garbage collector would only rescan them (a fifth of the time of a large file).
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        compiled = Builder().build(path, text)
+        if compiled.graph is not None:
+            from fsmlang.checks import run_checks
 
-        compiled.diagnostics.extend(run_checks(compiled.graph, compiled.usage))
+            compiled.diagnostics.extend(run_checks(compiled.graph, compiled.usage))
+    finally:
+        if collecting:
+            gc.enable()
     compiled.diagnostics.sort(key=lambda d: (d.span.path != path, d.span.path, d.span.line, d.span.column, d.code))
     return compiled
 

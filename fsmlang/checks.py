@@ -35,9 +35,9 @@ def unreachable_states(graph: m.StateGraph, usage: Usage):
     if not initial:
         return
     edges = defaultdict(set)
-    for tr in graph.transitions:
-        for src in tr.sources:
-            edges[src].add(tr.target)
+    for sources, target in [(tr.sources, tr.target) for tr in graph.transitions] + usage.dropped_edges:
+        for src in sources:
+            edges[src].add(target)
     seen, todo = set(initial), list(initial)
     while todo:
         for nxt in edges[todo.pop()]:
@@ -52,8 +52,9 @@ def unreachable_states(graph: m.StateGraph, usage: Usage):
 
 def dead_ends(graph: m.StateGraph, usage: Usage):
     sources = {src for tr in graph.transitions for src in tr.sources}
+    left = sources | {src for srcs, _ in usage.dropped_edges for src in srcs}  # dropped: reported already
     for st in graph.states:
-        if not st.terminal and st.name not in sources:
+        if not st.terminal and st.name not in left:
             yield Diagnostic("E303", f"no transition leaves `{st.name}`", _span(st.location),
                              f"add one, or mark it `terminal` if robots are meant to stay: "
                              f"state {st.name} terminal {{ ... }}")

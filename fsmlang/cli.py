@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -193,6 +194,13 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except Exception as err:  # a bug of ours: say so plainly, no traceback (FSMLANG_DEBUG=1 shows it)
+        if os.environ.get("FSMLANG_DEBUG"):
+            raise
+        print(f"fsmlang: internal error: {type(err).__name__}: {err}\n"
+              "This is a bug in fsmlang; rerun with FSMLANG_DEBUG=1 for the traceback and report it.",
+              file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

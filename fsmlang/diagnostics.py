@@ -104,6 +104,15 @@ class Diagnostic:
         }
 
 
+def source_lines(text: str) -> list[str]:
+    """The lines as the parser counts them: split at "\n" only (not at "\r", form feeds or U+2028,
+    as ``str.splitlines`` would), without a CRLF's "\r"."""
+    lines = text.split("\n")
+    if len(lines) > 1 and lines[-1] == "":
+        lines.pop()
+    return [line[:-1] if line.endswith("\r") else line for line in lines]
+
+
 def sort_key(d: Diagnostic):
     return (d.span.path, d.span.line, d.span.column, d.code)
 
@@ -120,7 +129,7 @@ def render_text(diagnostics: list[Diagnostic], sources: dict[str, str], colour: 
     for d in diagnostics:
         s = d.span
         out.append(f"{s.path}:{s.line}:{s.column}: {d.code} {d.message}")
-        lines = sources.get(s.path, "").splitlines()
+        lines = source_lines(sources.get(s.path, ""))
         if 1 <= s.line <= len(lines):
             text = lines[s.line - 1].expandtabs(1)
             if len(text) > 200:  # a generated one-line file: show the neighbourhood only

@@ -9,15 +9,17 @@ Python's stack.
 from __future__ import annotations
 
 import functools
+import re
 
 from lark import Lark, Token, Transformer_NonRecursive, Tree, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
 
 from fsmlang import syntax as s
-from fsmlang.diagnostics import Diagnostic
+from fsmlang.diagnostics import Diagnostic, source_lines
 
 MAX_BYTES = 2_000_000  # a controller this big is not hand-written; refuse before parsing
-MAX_DEPTH = 400  # nesting of the parse tree; real controllers stay under 30
+MAX_DEPTH = 200  # nesting of the parse tree; real controllers stay under 30. The StateGraph's JSON
+# (pydantic-core) refuses to nest deeper than 255, so this stays well below that.
 
 
 @functools.cache
@@ -61,22 +63,80 @@ def _syntax_diagnostic(err: UnexpectedInput, path: str, text: str) -> Diagnostic
         hint = "remove it" if not ch.isprintable() else f"expected {_expected(err.allowed)}"
         if ch.isdigit() or ch == ".":
             hint = "units are written right after the number: 70cm, 10cm/s, 90deg, 5s, 3ticks"
+        elif ch in _FOREIGN:
+            hint = _FOREIGN[ch]
+        elif ch.isprintable() and not ch.isspace() and ch not in _LANGUAGE_CHARACTERS:
+            hint = f"`{ch}` is not part of the .fsm language; remove it"
         return Diagnostic("E100", f"unexpected character `{shown}`", _span_at(path, err.line, err.column), hint)
     if isinstance(err, UnexpectedToken) and err.token.type != "$END":
         tok = err.token
-        hint = f"expected {_expected(err.expected)}"
-        if tok.value == "=" and "COMPARE" in err.expected:
-            hint = "use `==` to compare; `=` assigns, inside `then { ... }` or `on ... { ... }`"
-        elif tok.type in _TERMINAL_WORDS and "NAME" in err.expected and tok.type not in ("QUANTITY", "STRING", "INT"):
-            hint = f"`{tok.value}` is a reserved word; choose another name"
         span = s.Span(path, tok.line, tok.column, tok.end_line or tok.line,
                       tok.end_column or tok.column + len(tok.value))
+        if tok.type in ("BEHAVIOR", "FRAGMENT"):
+            return Diagnostic("E106", f"a `{tok.value}` header must be the first line of the file", span,
+                              "a file has one header, at the top; remove this one or move it up")
+        hint = f"expected {_expected(err.expected)}"
+        start = tok.start_pos or 0
+        number = re.search(r"[0-9.]+[ \t]+$", text[max(0, start - 40) : start])
+        unit = _UNIT_AHEAD.match(text, start) if tok.type == "NAME" else None
+        previous = text[max(0, start - 1) : start]
+        if tok.value == "=" and "COLON" in err.expected:
+            hint = "keyword arguments are written with a colon: camera.sees(red, within: 30cm)"
+        elif tok.value == "=" and "COMPARE" in err.expected:
+            hint = "use `==` to compare; `=` assigns, inside `then { ... }` or `on ... { ... }`"
+        elif tok.value == "|" and previous == "|":
+            hint = "write `or` (and `and`, `not`); a single `|` joins camera targets: red | blue"
+        elif tok.type == "COMPARE":
+            hint = "comparisons do not chain: write `1s < time_in_state and time_in_state < 2s`"
+        elif tok.value == "then" and "LBRACE" in err.expected:
+            hint = "an `if` action takes no `then`: if COND { ... } else { ... }"
+        elif number and unit:
+            hint = f"write the unit right after the number, without a space: {number.group().strip()}{unit.group()}"
+        elif tok.value in _TOP_LEVEL and "RBRACE" in err.expected:
+            hint = f"expected {_expected(err.expected)}; is the `}}` closing the block above missing?"
+        elif tok.value.isidentifier() and tok.type != "NAME" and "NAME" in err.expected:
+            hint = f"`{tok.value}` is a reserved word; choose another name"
         return Diagnostic("E101", f"unexpected `{tok.value}`", span, hint)
-    lines = text.splitlines() or [""]
+    lines = source_lines(text) or [""]
     expected = err.expected if isinstance(err, UnexpectedEOF) else getattr(err, "expected", [])
-    return Diagnostic("E102", "unexpected end of file",
-                      _span_at(path, len(lines), len(lines[-1]) + 1),
-                      f"expected {_expected(expected)}; is a `}}` missing?")
+    hint = f"expected {_expected(expected)}"
+    if text.count("{") > text.count("}"):
+        hint += "; is a `}` missing?"
+    elif text.count("(") > text.count(")"):
+        hint += "; is a `)` missing?"
+    return Diagnostic("E102", "unexpected end of file", _span_at(path, len(lines), len(lines[-1]) + 1), hint)
+
+
+_UNIT_AHEAD = re.compile(r"(cm/s|mm/s|m/s|deg/s|rad/s|mm|cm|ms|m|s|ticks|tick|deg|rad)(?![A-Za-z_0-9])")
+_SIMPLIFY = "simplify it, or compute part of it in an action: on tick { part = ... }"
+_TOP_LEVEL = ("state", "transition", "param", "var", "message", "include")
+_LANGUAGE_CHARACTERS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_{}()[]:;,.@|=<>!+-*/#\"%")
+_FOREIGN = {
+    "&": "write `and` (and `or`, `not`)",
+    "!": "write `not` for negation; `!=` compares",
+    "'": 'strings are written in double quotes, "like this"; colours and other names need no quotes',
+}
+_BRACKETS = re.compile(r'"(?:[^"\\\n]|\\.)*"|#[^\n]*|[()]')
+
+
+def _too_many_brackets(text: str, path: str) -> Diagnostic | None:
+    """Parentheses nested past MAX_DEPTH, found before parsing: a 100,000-deep ``((((1))))`` would
+    otherwise take the parser seconds (parentheses leave no node in the tree to count)."""
+    if text.count("(") <= MAX_DEPTH:
+        return None
+    depth = 0
+    for match in _BRACKETS.finditer(text):
+        bracket = match.group()
+        if bracket == "(":
+            depth += 1
+            if depth > MAX_DEPTH:
+                line = text.count("\n", 0, match.start()) + 1
+                column = match.start() - text.rfind("\n", 0, match.start())
+                return Diagnostic("E104", f"parentheses nested more than {MAX_DEPTH} levels deep",
+                                  _span_at(path, line, column), _SIMPLIFY)
+        elif bracket == ")":
+            depth = max(depth - 1, 0)
+    return None
 
 
 def _too_deep(tree: Tree, path: str) -> Diagnostic | None:
@@ -87,7 +147,7 @@ def _too_deep(tree: Tree, path: str) -> Diagnostic | None:
             m = node.meta
             return Diagnostic("E104", f"expression nested more than {MAX_DEPTH} levels deep",
                               _span_at(path, getattr(m, "line", 1), getattr(m, "column", 1)),
-                              "split it with a `var` or simplify it")
+                              _SIMPLIFY)
         stack.extend((c, depth + 1) for c in node.children if isinstance(c, Tree))
     return None
 
@@ -97,6 +157,9 @@ def parse(text: str, path: str) -> tuple[s.Module | None, list[Diagnostic]]:
     if len(text) > MAX_BYTES:
         return None, [Diagnostic("E103", f"file is {len(text):,} characters; the limit is {MAX_BYTES:,}",
                                  _span_at(path, 1, 1), "split the controller with `include`")]
+    deep = _too_many_brackets(text, path)
+    if deep:
+        return None, [deep]
     try:
         tree = _parser().parse(text)
     except UnexpectedInput as err:

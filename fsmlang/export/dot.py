@@ -38,20 +38,22 @@ def to_dot(graph: m.StateGraph, guards: bool = False) -> str:
         lines.append('  __start [shape=point, width=0.12, fillcolor=black, label=""];')
     for st in graph.states:
         colours = led_colours(st.led) or ["black"]
+        # The paper's optimisation-2 robots show red and yellow: draw both.
+        shown = [c for colour in colours for c in (("red", "yellow") if colour == "red_yellow" else (colour,))]
         attrs = {"label": st.name, "tooltip": st.doc or st.name}
         style = ["filled"]
-        if len(colours) > 1:
+        if len(shown) > 1:
             style = ["wedged"]
-            attrs["fillcolor"] = ":".join(hex_colour(c) for c in colours)
+            attrs["fillcolor"] = ":".join(hex_colour(c) for c in shown)
         else:
-            attrs["fillcolor"] = hex_colour(colours[0])
+            attrs["fillcolor"] = hex_colour(shown[0])
         if any(c == "dashed_magenta" for c in colours):
             style.append("dashed")
             attrs["penwidth"] = "2.5"
         if st.path:
             style.append("bold")
         attrs["style"] = ",".join(style)
-        attrs["fontcolor"] = "white" if all(_dark(c) for c in colours) else "black"
+        attrs["fontcolor"] = "white" if all(_dark(c) for c in shown) else "black"
         if st.terminal:
             attrs["peripheries"] = "2"
         attr_text = ", ".join(f"{k}={_quote(v)}" for k, v in attrs.items())
