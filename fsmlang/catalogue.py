@@ -111,6 +111,10 @@ PRIMITIVES: dict[str, Primitive] = {
         _p("align", "motion", [("a", "target"), ("b", "target")], "vector",
            "Toward the nearest point of the segment between the nearest `a` and the nearest `b`: "
            "the heuristic optimisation's alignment between sub-nest and subgoal."),
+        _p("slide", "motion", [("side", "number")], "vector",
+           "Along the obstacle the proximity rays see: away from it turned 90 degrees to the left "
+           "(side > 0) or right (side < 0); zero when clear. Added to a potential field, it lets a "
+           "robot round an obstacle instead of stopping against it."),
         _p("forward", "motion", [], "vector", "Straight ahead (unit vector)."),
         _p("hold", "motion", [], "vector", "Stay in place (zero vector)."),
     ]

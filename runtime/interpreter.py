@@ -346,6 +346,10 @@ class Run:
         self.ctx.ticks_in_state = (self.tick - self.entered_tick).astype(np.float64)
         program = self.program
         self.fired[:] = -1
+        if self.tick == 0:  # robots enter the initial state: its `on entry` runs once
+            first = program.states[int(self.state[0])] if self.n else None
+            if first is not None and first.on_entry is not None:
+                first.on_entry(self, np.flatnonzero(alive))
         groups = [np.flatnonzero((self.state == s.index) & alive) for s in program.states]
         for cs, idx in zip(program.states, groups, strict=True):
             remaining = idx

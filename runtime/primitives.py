@@ -313,6 +313,15 @@ def diffuse(ctx: Context) -> np.ndarray:
     return out
 
 
+@_impl("slide")
+def slide(ctx: Context, side) -> np.ndarray:
+    r = ctx.percepts.proximity
+    acc = np.stack([r @ _COS, r @ _SIN], axis=-1)
+    away = -_normalised(acc, 1e-9)
+    s = np.sign(np.broadcast_to(np.asarray(side, dtype=np.float64), (ctx.n,)))
+    return np.stack([-s * away[:, 1], s * away[:, 0]], axis=-1)
+
+
 def _light_vector(ctx: Context) -> np.ndarray:
     r = ctx.percepts.light
     return _normalised(np.stack([r @ _COS, r @ _SIN], axis=-1))

@@ -189,3 +189,15 @@ def test_target_variables_select_camera_blobs_per_robot():
     run.step(quiet(2, blobs=blobs), np.ones(2, bool))  # robot 1 now anchors on red
     run.step(quiet(2, blobs=blobs), np.ones(2, bool))
     assert [prog.state_names[s] for s in run.state] == ["A", "Seen"]
+
+
+def test_initial_state_entry_actions_run_once_at_the_start():
+    prog = program("""
+        var entered = 0
+        state A initial { led black on entry { entered += 1 } }
+        transition t: A -> A when false
+    """)
+    run = start(prog, 2)
+    for _ in range(3):
+        run.step(quiet(2), np.ones(2, bool))
+    assert run.vars["entered"].tolist() == [1, 1]

@@ -58,7 +58,7 @@ def test_every_primitive_runs_on_empty_percepts():
     ctx = ctx_for(p)
     values = {"target": bit(RED), "a": 1.0, "b": 2.0, "x": 1.5, "p": 0.5, "low": 0.0, "high": 1.0,
               "where": np.zeros(0, bool), "field": np.zeros(0), "distance": 0.5,
-              "spread": 0.1, "within": 0.5}
+              "spread": 0.1, "within": 0.5, "side": 1.0}
     for name, prim in PRIMITIVES.items():
         args = {a.name: values[a.name] for a in prim.args}
         if name == "align":
@@ -123,6 +123,17 @@ def test_diffuse():
     assert acc2 < 0.1
     assert v[2] == pytest.approx([1.0, 0.0])
     assert v[3] == pytest.approx([-1.0, 0.0], abs=1e-12)
+
+
+def test_slide_turns_away_from_the_obstacle_by_90_degrees():
+    prox = np.zeros((3, 24))
+    prox[1, [23, 0]] = 1.0  # a wall straight ahead: away is backwards (-1, 0)
+    prox[2, [23, 0]] = 1.0
+    ctx = ctx_for(Percepts.build(3, proximity=prox))
+    v = call("slide", ctx, side=np.array([1.0, 1.0, -1.0]))
+    assert v[0] == pytest.approx([0.0, 0.0])  # clear: nothing to slide along
+    assert v[1] == pytest.approx([0.0, -1.0], abs=1e-12)  # away (-1, 0) turned left
+    assert v[2] == pytest.approx([0.0, 1.0], abs=1e-12)  # ... and right
 
 
 def test_obstacle_near_and_light():
