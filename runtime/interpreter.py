@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fsmlang import catalogue, model as m, palette
+from fsmlang.printer import expr_text
 from runtime import primitives
 from runtime.steering import wheel_speeds
 
@@ -112,6 +113,10 @@ class Program:
             on_entry=self._actions(s.on_entry), on_exit=self._actions(s.on_exit),
             on_tick=self._actions(s.on_tick), transitions=[])
 
+    # Every compiled expression is fn(run, sel). In robot mode ``sel`` picks robots; in message
+    # mode (a predicate over received messages) it picks rows of this tick's messages, and a
+    # robot's own values are read for each message's receiver.
+
     def _target(self, e, message: bool = False):
         """Compile ``e`` where a camera target (a bit mask) is expected: a colour stands for the
         target holding just that colour."""
@@ -119,15 +124,12 @@ class Program:
             return self._expr(e, message)
         if isinstance(e, m.Const):
             value = _target_mask(e.targets)
-            return (lambda run: value) if message else (lambda run, idx: value)
+            return lambda run, sel: value
         inner = self._expr(e, message)
-        if message:
-            return lambda run: np.left_shift(1, np.asarray(inner(run), dtype=np.int64))
-        return lambda run, idx: np.left_shift(1, np.asarray(inner(run, idx), dtype=np.int64))
+        return lambda run, sel: np.left_shift(1, np.asarray(inner(run, sel), dtype=np.int64))
 
     def _expr(self, e, message: bool = False):
-        """Compile ``e``. Robot mode: fn(run, idx) -> values for robots ``idx``.
-        Message mode: fn(run) -> values for every received message of this tick."""
+        """Compile ``e`` into fn(run, sel) (see above)."""
         if isinstance(e, m.Const):
             if e.type == "colour":
                 value = palette.COLOUR_INDEX[e.targets[0]]
@@ -135,25 +137,23 @@ class Program:
                 value = _target_mask(e.targets)
             else:
                 value = e.value
-            return (lambda run: value) if message else (lambda run, idx: value)
+            return lambda run, sel: value
         if isinstance(e, m.Ref):
             name = e.name
             if e.scope == "param":
-                return (lambda run: run.params[name]) if message else (lambda run, idx: run.params[name])
+                return lambda run, sel: run.params[name]
             if e.scope == "received":
-                return lambda run: run.received(name)
+                return lambda run, sel: run.received(name)[sel]
             table = "vars" if e.scope == "var" else "fields"
             if message:
-                return lambda run: getattr(run, table)[name][run.percepts.msg_receiver]
-            return lambda run, idx: getattr(run, table)[name][idx]
+                return lambda run, sel: getattr(run, table)[name][run.percepts.msg_receiver[sel]]
+            return lambda run, sel: getattr(run, table)[name][sel]
         if isinstance(e, m.Call):
             return self._call(e, message)
         if isinstance(e, m.Unary):
             inner = self._expr(e.operand, message)
             op = np.logical_not if e.op == "not" else np.negative
-            if message:
-                return lambda run: op(inner(run))
-            return lambda run, idx: op(inner(run, idx))
+            return lambda run, sel: op(inner(run, sel))
         if isinstance(e, m.Binary):
             return self._binary(e, message)
         if isinstance(e, m.Cond):
@@ -161,13 +161,11 @@ class Program:
             c, a, b = self._expr(e.condition, message), branch(e.then, message), branch(e.otherwise, message)
             vector = e.type == "vector"
 
-            def choose(cv, av, bv):
-                cv = np.asarray(cv)
-                return np.where(cv[:, None] if vector and cv.ndim else cv, av, bv)
+            def choose(run, sel):
+                cv = np.asarray(c(run, sel))
+                return np.where(cv[:, None] if vector and cv.ndim else cv, a(run, sel), b(run, sel))
 
-            if message:
-                return lambda run: choose(c(run), a(run), b(run))
-            return lambda run, idx: choose(c(run, idx), a(run, idx), b(run, idx))
+            return choose
         raise TypeError(type(e))
 
     def _binary(self, e: m.Binary, message: bool):
@@ -192,9 +190,7 @@ class Program:
                     b = b[:, None]
                 return base(a, b)
 
-        if message:
-            return lambda run: op(left(run), right(run))
-        return lambda run, idx: op(left(run, idx), right(run, idx))
+        return lambda run, sel: op(left(run, sel), right(run, sel))
 
     def _call(self, e: m.Call, message: bool):
         spec = catalogue.PRIMITIVES[e.name]
@@ -210,24 +206,41 @@ class Program:
             else:
                 arg_fns[arg.name] = self._expr(e.args[arg.name])
         cacheable = e.name not in _LIVE and not any(_uses_state(a) for a in e.args.values())
-        site = e.site
-        stream = {"stream": site} if e.name in ("chance", "uniform", "wander") else {}
-        pred_args = {a.name for a in spec.args if a.type in ("pred", "field")}
+        random = e.name in ("chance", "uniform", "wander")
+        stream = {"stream": e.site} if random else {}
+        # Identical calls in several states are computed once a tick; random ones keep their site.
+        site = (e.site,) if random else expr_text(e)
+        pred_args = {a.name: a.type for a in spec.args if a.type in ("pred", "field")}
 
-        def whole(run):
+        def whole(run, robots):
+            """The primitive for every robot. Predicates over messages are evaluated only on the
+            messages of ``robots`` when the result cannot be shared within the tick."""
             if cacheable and site in run.cache:
                 return run.cache[site]
             kwargs = {}
             for name, fn in arg_fns.items():
-                kwargs[name] = fn(run) if name in pred_args else fn(run, run.everyone)
+                if name not in pred_args:
+                    kwargs[name] = fn(run, run.everyone)
+                elif cacheable:
+                    kwargs[name] = fn(run, slice(None))
+                else:
+                    rows = run.message_rows(robots)
+                    full = np.zeros(len(run.percepts.msg_receiver),
+                                    dtype=bool if pred_args[name] == "pred" else np.float64)
+                    full[rows] = fn(run, rows)
+                    kwargs[name] = full
             value = impl(run.ctx, **kwargs, **stream)
             if cacheable:
                 run.cache[site] = value
             return value
 
         if message:
-            return lambda run: whole(run)[run.percepts.msg_receiver]
-        return lambda run, idx: whole(run)[idx]
+            def per_message(run, sel):
+                receivers = run.percepts.msg_receiver[sel]
+                return whole(run, run.everyone)[receivers]
+
+            return per_message
+        return lambda run, idx: whole(run, idx)[idx]
 
     def _actions(self, actions):
         compiled = [self._action(a) for a in actions]
@@ -307,16 +320,28 @@ class Run:
             init = compile_(v.initial)(self, self.everyone)
             self.vars[v.name] = np.full(n, init, dtype=_dtype(v.type))
 
+    def message_rows(self, robots: np.ndarray) -> np.ndarray:
+        """Rows of this tick's messages received by ``robots`` (in CSR order)."""
+        start = self.percepts.msg_start
+        first, count = start[robots], start[robots + 1] - start[robots]
+        total = int(count.sum())
+        if total == 0:
+            return np.zeros(0, dtype=np.int64)
+        offsets = np.repeat(first - np.cumsum(count) + count, count)
+        return offsets + np.arange(total)
+
     def received(self, name: str) -> np.ndarray:
         """A field's value in every message received this tick (SI units)."""
         if name not in self._received:
             f = self.program.fields[name]
             data = self.percepts.msg_data
-            if f.encoding == "u16":
-                counts = (data[:, f.offset].astype(np.int64) << 8) | data[:, f.offset + 1]
+            column = data[:, f.offset]
+            if f.encoding == "flag":
+                self._received[name] = column != 0
+            elif f.encoding == "u16":
+                self._received[name] = (column * 256.0 + data[:, f.offset + 1]) * f.scale
             else:
-                counts = data[:, f.offset].astype(np.int64)
-            self._received[name] = counts != 0 if f.encoding == "flag" else counts * f.scale
+                self._received[name] = column * f.scale
         return self._received[name]
 
     def payload(self) -> np.ndarray:

@@ -1,0 +1,98 @@
+"""`fsmlang simulate`: determinism across runs and processes, summaries, bad input."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fsmlang.builder import load
+from fsmlang.cli import main
+from runtime.arena import load_arena
+from runtime.simulate import failure_schedule, simulate
+from runtime.trace import TraceWriter, load_trace
+
+BEHAVIOR = "behaviors/subgoal.fsm"
+
+
+def _run(seed: int, tmp_path, name: str):
+    graph = load(BEHAVIOR).graph
+    trace = TraceWriter()
+    result = simulate(graph, load_arena("obstacle1"), 20, seed, max_ticks=150, trace=trace)
+    path = tmp_path / name
+    trace.save(path, {"summary": result.summary()})
+    return load_trace(path)
+
+
+def _same(a, b) -> bool:
+    return all(np.array_equal(getattr(a, k), getattr(b, k))
+               for k in ("position", "heading", "state", "led", "alive", "fired", "tick"))
+
+
+def test_same_seed_same_trace_bit_for_bit_and_other_seeds_differ(tmp_path):
+    a = _run(7, tmp_path, "a.npz")
+    b = _run(7, tmp_path, "b.npz")
+    c = _run(8, tmp_path, "c.npz")
+    assert _same(a, b)
+    assert not np.array_equal(a.position, c.position)
+
+
+def test_same_seed_same_trace_in_another_process(tmp_path):
+    here = _run(11, tmp_path, "here.npz")
+    out = tmp_path / "there.npz"
+    rc = main(["simulate", BEHAVIOR, "--arena", "obstacle1", "--robots", "20", "--seed", "11",
+               "--max-ticks", "150", "--trace", str(out), "--quiet", "--json"])
+    assert rc == 0
+    code = (f"import sys; sys.exit(__import__('fsmlang.cli').cli.main(['simulate', '{BEHAVIOR}', "
+            f"'--arena', 'obstacle1', '--robots', '20', '--seed', '11', '--max-ticks', '150', "
+            f"'--trace', r'{tmp_path / 'sub.npz'}', '--quiet', '--json']))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                          env={"PYTHONHASHSEED": "123", "PATH": ""}, cwd=".")
+    assert done.returncode == 0, done.stderr
+    there = load_trace(tmp_path / "sub.npz")
+    assert _same(here, load_trace(out))
+    assert _same(here, there)
+
+
+def test_json_summary_has_the_documented_keys(capsys):
+    rc = main(["simulate", BEHAVIOR, "--robots", "10", "--max-ticks", "30", "--quiet", "--json"])
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    for key in ("behavior", "arena", "robots", "seed", "ticks", "formed", "formation_tick", "path_length_m",
+                "path", "active_robot_seconds", "engaged_robots", "state_counts", "transition_counts",
+                "wall_seconds"):
+        assert key in summary
+    assert summary["robots"] == 10 and summary["ticks"] == 30
+    assert sum(summary["state_counts"].values()) == 10
+    assert summary["active_robot_seconds"] == pytest.approx(10 * 30 * 0.1)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--set", "subgoal_gap=60"], "is a length"),
+    (["--set", "nope=1"], "no parameter"),
+    (["--set", "subgoal_gap"], "NAME=VALUE"),
+    (["--set", "subgoal_gap=sixty"], "subgoal_gap"),
+    (["--arena", "nowhere"], "no such arena"),
+    (["--robots", "0"], "at least 1"),
+])
+def test_bad_simulate_input_is_exit_2_with_a_clear_message(argv, words, capsys):
+    rc = main(["simulate", BEHAVIOR, "--max-ticks", "5", "--quiet", *argv])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert words in err and "Traceback" not in err
+
+
+def test_failed_robots_stop_and_go_dark():
+    graph = load(BEHAVIOR).graph
+    failures = failure_schedule(20, 0.25, 10, 20, seed=3)
+    assert sum(len(v) for v in failures.values()) == 5
+    trace = TraceWriter()
+    simulate(graph, load_arena("open1"), 20, 3, max_ticks=60, trace=trace, failures=failures)
+    alive = np.asarray(trace.rows["alive"])
+    pos = np.asarray(trace.rows["position"])
+    led = np.asarray(trace.rows["led"])
+    dead = ~alive[-1]
+    assert dead.sum() == 5
+    assert np.array_equal(pos[-1, dead], pos[25, dead])  # failed by tick 20: no move since
+    assert (led[-1, dead] == 0).all()
