@@ -375,32 +375,26 @@ class Run:
             first = program.states[int(self.state[0])] if self.n else None
             if first is not None and first.on_entry is not None:
                 first.on_entry(self, np.flatnonzero(alive))
-        groups = [np.flatnonzero((self.state == s.index) & alive) for s in program.states]
-        for cs, idx in zip(program.states, groups, strict=True):
+        for cs, idx in zip(program.states, self._groups(alive), strict=True):
             remaining = idx
             for t_index, guard, actions in cs.transitions:
                 if remaining.size == 0:
                     break
                 if guard is None:
-                    fire = remaining
+                    fire, remaining = remaining, remaining[:0]
                 else:
                     g = np.broadcast_to(np.asarray(guard(self, remaining), dtype=bool), remaining.shape)
-                    fire = remaining[g]
-                    remaining = remaining[~g]
-                    if fire.size == 0:
-                        continue
-                if guard is None:
-                    remaining = remaining[:0]
-                self._fire(cs, t_index, actions, fire)
-        states_now = self.state
-        for cs in program.states:
-            idx = np.flatnonzero((states_now == cs.index) & alive)
+                    fire, remaining = remaining[g], remaining[~g]
+                if fire.size:
+                    self._fire(cs, t_index, actions, fire)
+        groups = self._groups(alive)
+        for cs, idx in zip(program.states, groups, strict=True):
             if idx.size and cs.on_tick is not None:
                 cs.on_tick(self, idx)
         leds = np.full(self.n, palette.OFF, dtype=np.int16)
         vectors = np.zeros((self.n, 2))
-        for cs in program.states:
-            idx = np.flatnonzero((self.state == cs.index) & alive)
+        # on-tick actions change no state, so the groups still hold
+        for cs, idx in zip(program.states, groups, strict=True):
             if idx.size == 0:
                 continue
             leds[idx] = cs.led(self, idx)
@@ -414,6 +408,15 @@ class Run:
         payload[~alive] = 0
         self.tick += 1
         return wheels, leds, payload
+
+    def _groups(self, alive: np.ndarray) -> list[np.ndarray]:
+        """The alive robots of each state, in index order (one sort instead of a scan per state)."""
+        robots = np.flatnonzero(alive)
+        states = self.state[robots]
+        order = np.argsort(states, kind="stable")
+        bounds = np.searchsorted(states[order], np.arange(len(self.program.states) + 1))
+        ordered = robots[order]
+        return [ordered[bounds[i]:bounds[i + 1]] for i in range(len(self.program.states))]
 
     def _fire(self, source: CompiledState, t_index: int, actions, idx: np.ndarray):
         program = self.program

@@ -1,8 +1,8 @@
 """The checker's rules and messages beyond the golden files, the codes table, and the language
-reference (docs/language.md) kept current with the catalogue and the codes.
+reference (in README.md) kept current with the catalogue and the codes.
 
 `UPDATE_GOLDEN=1 python -m pytest tests/test_check.py` rewrites the generated tables of
-docs/language.md (between its `BEGIN GENERATED` / `END GENERATED` markers).
+README.md (between its `BEGIN GENERATED` / `END GENERATED` markers).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from fsmlang.diagnostics import (
 from fsmlang.syntax import Span
 
 ROOT = Path(__file__).resolve().parent.parent
-DOC = ROOT / "docs" / "language.md"
+DOC = ROOT / "README.md"  # the language reference lives in the README
 UPDATE = bool(os.environ.get("UPDATE_GOLDEN"))
 TWO = "state A initial {\n  led red\n}\nstate B {\n  led blue\n}\n"
 
@@ -278,7 +278,7 @@ def test_language_reference_tables_are_current():
         DOC.write_text(doc)
     for name, table in tables.items():
         match = _block(name).search(doc)
-        assert match, f"docs/language.md has no generated `{name}` table"
+        assert match, f"README.md has no generated `{name}` table"
         assert match.group(2) == table, f"the `{name}` table is stale: UPDATE_GOLDEN=1 pytest tests/test_check.py"
 
 
