@@ -194,7 +194,8 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--trace", metavar="FILE", help="write every tick to FILE (.npz, see runtime/trace.py)")
     p.add_argument("--trace-every", type=int, default=1, metavar="K", help="keep one tick in K in the trace")
-    from runtime.replay import add_replay_options, register as register_replay
+    from runtime.replay import add_replay_options
+    from runtime.replay import register as register_replay
 
     add_replay_options(p, simulate=True)
     p.add_argument("--substeps", type=int, default=10, help="physics substeps per tick (ARGoS: 10)")

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fsmlang import catalogue, model as m, palette
+from fsmlang import catalogue, palette
+from fsmlang import model as m
 from fsmlang.printer import expr_text
 from runtime import primitives
 from runtime.steering import wheel_speeds

@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fsmlang import model as m, palette
+from fsmlang import model as m
+from fsmlang import palette
 from runtime import primitives
 from runtime.arena import Arena
 from runtime.interpreter import Program
