@@ -126,8 +126,9 @@ def test_labels_a_to_l_are_the_papers_transitions(ta, subgoal):
     for label, (sources, target) in EDGES.items():
         assert (set(labels[label].sources), labels[label].target) == (sources, target), label
     sub = {tr.label: tr for tr in subgoal.transitions}
-    assert set(sub) == set("abcdefghi")
-    for label in sub:
+    assert set("abcdefghi") <= set(sub)
+    assert not set("jkl") & set(sub)  # no task allocation without it
+    for label in "abcdefghi":
         assert (set(sub[label].sources), sub[label].target) == EDGES[label]
 
 
@@ -164,7 +165,18 @@ def test_table_one_parameters(ta):
     assert p["goal_detection"] == pytest.approx(0.3)
 
 
+def _without_sites(node):
+    """A model dump without call-site numbers (they count calls across the whole behaviour)."""
+    def strip(x):
+        if isinstance(x, dict):
+            return {k: strip(v) for k, v in x.items() if k != "site"}
+        if isinstance(x, list):
+            return [strip(v) for v in x]
+        return x
+    return strip(node.model_dump())
+
+
 def test_both_controllers_share_the_fragment(ta, subgoal):
     assert ta.files[1].endswith("common/path_formation.fsm")
     assert subgoal.files[1].endswith("common/path_formation.fsm")
-    assert ta.state("Recovery") == subgoal.state("Recovery")
+    assert _without_sites(ta.state("Recovery")) == _without_sites(subgoal.state("Recovery"))
