@@ -35,6 +35,9 @@ def test_task_allocation_engages_n_robots_and_rests_the_others():
             break
         percepts = world.step(wheels, leds, payload)
     assert founder is not None, "no robot found the goal"
+    for _ in range(5):  # the last engaged robot hears its echo a tick later
+        percepts = world.step(wheels, leds, payload)
+        wheels, leds, payload = run.step(percepts, world.alive)
     counts = run.transition_counts
     needed = int(run.vars["needed"][founder])
     assert counts[labels["j"]] == 1  # one goal founder
@@ -43,8 +46,8 @@ def test_task_allocation_engages_n_robots_and_rests_the_others():
     assert int(run.vars["engaged"].sum()) == needed
     # the others hear the termination and rest in the nest
     for _ in range(1500):
-        wheels, leds, payload = run.step(percepts, world.alive)
         percepts = world.step(wheels, leds, payload)
+        wheels, leds, payload = run.step(percepts, world.alive)
     resting = run.state == program.state_index["Resting"]
     assert resting.sum() >= 0.8 * (n - needed - 1)
     assert not (resting & run.vars["engaged"]).any()
