@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 class Node(BaseModel):
     # Infinite constants (1/0, 1e999) are written as JSON's `Infinity` so that dumps round-trip.
-    model_config = ConfigDict(frozen=True, extra="forbid", ser_json_inf_nan="constants")
+    model_config = ConfigDict(frozen=True, extra="forbid", ser_json_inf_nan="constants", defer_build=True)
 
 
 class Location(Node):
