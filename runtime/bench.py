@@ -4,8 +4,8 @@ The paper's controller (``behaviors/subgoal.fsm``) runs in an open arena scaled 
 paper's density (100 robots per 8 m x 4 m: both sides grow with sqrt(N / 100)), robots spread
 over the whole floor, with the camera at 1 m, range-and-bearing at 3 m with line of sight on and
 10 physics substeps. It reports robot-steps per second, the real-time factor (simulated seconds
-per wall second) and where the time goes. The first few ticks (numba compilation, caches) are
-run before the clock starts.
+per wall second) and where the time goes. The clock covers the ticks only (building the world
+and placing the robots is not counted), and a few ticks (numba compilation, caches) run first.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 from runtime.arena import arena_from_dict
@@ -43,9 +42,8 @@ def bench_one(graph, n: int, ticks: int) -> dict:
     arena = scaled_arena(n)
     config = WorldConfig(camera_range=1.0, rab_range=3.0, line_of_sight=True, substeps=10)
     simulate(graph, arena, n, seed=1, max_ticks=WARMUP_TICKS, config=config, stop_when_formed=False)
-    started = time.perf_counter()
     result = simulate(graph, arena, n, seed=1, max_ticks=ticks, config=config, stop_when_formed=False)
-    wall = time.perf_counter() - started
+    wall = sum(result.timings.values())  # the ticks alone: building the world is not counted
     simulated = result.ticks * config.tick
     return {
         "robots": n,

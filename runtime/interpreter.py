@@ -50,23 +50,26 @@ def _dtype(type_name: str):
     return np.float64
 
 
-# Primitives whose value changes within a control step (they are never cached).
+# Primitives whose value changes when a robot changes state within a control step.
 _LIVE = {"time_in_state", "ticks_in_state"}
+STATE = "\0state"  # the version key that state changes bump
 
 
-def _uses_state(e) -> bool:
-    """Whether an expression reads something an action may change during the tick."""
+def _reads(e) -> set[str]:
+    """What an expression reads that may change during the tick: variables and message fields
+    by name, and ``STATE`` for time in state."""
     if isinstance(e, m.Ref):
-        return e.scope in ("var", "field")
+        return {e.name} if e.scope in ("var", "field") else set()
     if isinstance(e, m.Call):
-        return e.name in _LIVE or any(_uses_state(a) for a in e.args.values())
+        inner = set().union(*(_reads(a) for a in e.args.values())) if e.args else set()
+        return inner | ({STATE} if e.name in _LIVE else set())
     if isinstance(e, m.Unary):
-        return _uses_state(e.operand)
+        return _reads(e.operand)
     if isinstance(e, m.Binary):
-        return _uses_state(e.left) or _uses_state(e.right)
+        return _reads(e.left) | _reads(e.right)
     if isinstance(e, m.Cond):
-        return _uses_state(e.condition) or _uses_state(e.then) or _uses_state(e.otherwise)
-    return False
+        return _reads(e.condition) | _reads(e.then) | _reads(e.otherwise)
+    return set()
 
 
 @dataclass
@@ -206,18 +209,23 @@ class Program:
                 arg_fns[arg.name] = self._target(e.args[arg.name])
             else:
                 arg_fns[arg.name] = self._expr(e.args[arg.name])
-        cacheable = e.name not in _LIVE and not any(_uses_state(a) for a in e.args.values())
+        reads = sorted(_reads(e))
+        pred_args = {a.name: a.type for a in spec.args if a.type in ("pred", "field")}
+        # A predicate over messages that reads robot state is evaluated on the deciding robots'
+        # messages only; everything else is computed once per tick for the whole swarm and kept
+        # until an action changes what it reads (the versions of those names).
+        cacheable = not (reads and pred_args)
         random = e.name in ("chance", "uniform", "wander")
         stream = {"stream": e.site} if random else {}
-        # Identical calls in several states are computed once a tick; random ones keep their site.
+        # Identical calls in several states share one value; random ones keep their site.
         site = (e.site,) if random else expr_text(e)
-        pred_args = {a.name: a.type for a in spec.args if a.type in ("pred", "field")}
 
         def whole(run, robots):
-            """The primitive for every robot. Predicates over messages are evaluated only on the
-            messages of ``robots`` when the result cannot be shared within the tick."""
-            if cacheable and site in run.cache:
-                return run.cache[site]
+            """The primitive for every robot (see above)."""
+            if cacheable:
+                key = (site, *(run.versions.get(v, 0) for v in reads)) if reads else site
+                if key in run.cache:
+                    return run.cache[key]
             kwargs = {}
             for name, fn in arg_fns.items():
                 if name not in pred_args:
@@ -232,7 +240,7 @@ class Program:
                     kwargs[name] = full
             value = impl(run.ctx, **kwargs, **stream)
             if cacheable:
-                run.cache[site] = value
+                run.cache[key] = value
             return value
 
         if message:
@@ -274,6 +282,7 @@ class Program:
         def assign(run, idx):
             if idx.size == 0:
                 return
+            run.versions[name] = run.versions.get(name, 0) + 1
             store = getattr(run, table)[name]
             v = value(run, idx)
             if op == "=":
@@ -309,6 +318,7 @@ class Run:
         self.entered_tick = np.zeros(n, dtype=np.int64)
         self.tick = 0
         self.cache: dict = {}
+        self.versions: dict[str, int] = {}  # bumped when an action writes a name (see _call)
         self.percepts = None
         self._received: dict = {}
         self.vars = {}
@@ -428,6 +438,7 @@ class Run:
             actions(self, idx)
         self.state[idx] = target.index
         self.entered_tick[idx] = self.tick
+        self.versions[STATE] = self.versions.get(STATE, 0) + 1
         self.ctx.time_in_state[idx] = 0.0
         self.ctx.ticks_in_state[idx] = 0.0
         if target.on_entry is not None:

@@ -23,6 +23,7 @@ import numpy as np
 import shapely
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
 
 
 def chain(points: np.ndarray, nest: tuple[float, float], goal: tuple[float, float], link_range: float,
@@ -31,10 +32,9 @@ def chain(points: np.ndarray, nest: tuple[float, float], goal: tuple[float, floa
     nodes = np.vstack([np.asarray(nest, float)[None], np.asarray(points, float).reshape(-1, 2),
                        np.asarray(goal, float)[None]])
     k = len(nodes)
-    i, j = np.triu_indices(k, 1)
+    pairs = cKDTree(nodes).query_pairs(link_range, output_type="ndarray")
+    i, j = pairs[:, 0], pairs[:, 1]
     d = np.hypot(*(nodes[i] - nodes[j]).T)
-    near = d <= link_range
-    i, j, d = i[near], j[near], d[near]
     if obstacles is not None and not obstacles.is_empty and len(i):
         lines = shapely.linestrings(np.stack([nodes[i], nodes[j]], axis=1))
         clear = ~shapely.intersects(lines, obstacles)

@@ -91,6 +91,7 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
     percepts = world.sense(np.full(robots, palette.OFF), run.payload())
     interpreter_time = 0.0
     tick = 0
+    loop_started = wallclock.perf_counter()
     for tick in range(max_ticks):
         if failures and tick in failures:
             world.fail(failures[tick])
@@ -109,7 +110,9 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
         if program.terminal_states[run.state[world.alive]].all() and world.alive.any():
             break
         percepts = world.step(wheels, leds, payload)
+    loop_seconds = wallclock.perf_counter() - loop_started
     timings = dict(world.timings, interpreter=interpreter_time)
+    timings["other"] = max(0.0, loop_seconds - sum(timings.values()))  # metrics, bookkeeping
     return Result(behavior=graph.name, arena=arena.name, robots=robots, seed=seed, ticks=tick + 1,
                   metrics=metrics, state_names=program.state_names, labels=program.labels,
                   final_states=run.state.astype(np.int64), transition_counts=run.transition_counts,
