@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 from fsmlang.builder import parse_value
 
@@ -236,4 +235,4 @@ def register(sub) -> None:
     p.set_defaults(run=_guard(cmd_bench))
 
 
-__all__ = ["register", "parse_sets", "Path"]
+__all__ = ["register", "parse_sets"]

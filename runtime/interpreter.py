@@ -19,7 +19,6 @@ A robot that has failed does nothing: LED off, wheels still, nothing sent.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,8 +28,6 @@ from fsmlang import model as m
 from fsmlang.printer import expr_text
 from runtime import primitives
 from runtime.steering import wheel_speeds
-
-FLOAT_TYPES = ("quantity",)
 
 
 def _target_mask(names) -> int:
@@ -447,4 +444,4 @@ class Run:
         self.fired[idx] = t_index
 
 
-__all__ = ["Program", "Run", "math"]
+__all__ = ["Program", "Run"]
