@@ -45,6 +45,12 @@ def rgb(name: str) -> tuple[int, int, int]:
     return COLOURS.get(name) or LANDMARKS[name]
 
 
+def is_dark(name: str) -> bool:
+    """Whether white text reads better than black on this colour (perceived luminance)."""
+    r, g, b = rgb(name)
+    return 0.299 * r + 0.587 * g + 0.114 * b < 128
+
+
 def hex_colour(name: str) -> str:
     r, g, b = rgb(name)
     return f"#{r:02x}{g:02x}{b:02x}"

@@ -12,17 +12,12 @@ import shutil
 import subprocess
 
 from fsmlang import model as m
-from fsmlang.palette import hex_colour, rgb
+from fsmlang.palette import hex_colour, is_dark
 from fsmlang.printer import expr_text, led_colours
 
 
 def _quote(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
-
-
-def _dark(colour: str) -> bool:
-    r, g, b = rgb(colour)
-    return 0.299 * r + 0.587 * g + 0.114 * b < 128
 
 
 def to_dot(graph: m.StateGraph, guards: bool = False) -> str:
@@ -53,7 +48,7 @@ def to_dot(graph: m.StateGraph, guards: bool = False) -> str:
         if st.path:
             style.append("bold")
         attrs["style"] = ",".join(style)
-        attrs["fontcolor"] = "white" if all(_dark(c) for c in shown) else "black"
+        attrs["fontcolor"] = "white" if all(is_dark(c) for c in shown) else "black"
         if st.terminal:
             attrs["peripheries"] = "2"
         attr_text = ", ".join(f"{k}={_quote(v)}" for k, v in attrs.items())

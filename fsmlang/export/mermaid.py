@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from fsmlang import model as m
-from fsmlang.palette import hex_colour
+from fsmlang.palette import hex_colour, is_dark
 from fsmlang.printer import expr_text, led_colours
 
 
@@ -24,7 +24,7 @@ def to_mermaid(graph: m.StateGraph, guards: bool = False) -> str:
     for st in graph.states:
         colour = (led_colours(st.led) or ["black"])[0]
         fill = hex_colour(colour)
-        text = "#fff" if colour in ("black", "blue", "red", "dashed_magenta", "magenta", "intense_magenta") else "#000"
+        text = "#fff" if is_dark(colour) else "#000"
         dashed = ",stroke-dasharray: 5 5" if colour == "dashed_magenta" else ""
         lines.append(f"    classDef led_{st.name} fill:{fill},color:{text}{dashed}")
         lines.append(f"    class {st.name} led_{st.name}")
