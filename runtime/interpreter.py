@@ -78,7 +78,7 @@ class CompiledState:
     on_entry: object
     on_exit: object
     on_tick: object
-    transitions: list  # (transition index, guard fn or None)
+    transitions: list  # (transition index, guard fn or None, actions fn or None), in order
 
 
 class Program:
