@@ -375,7 +375,15 @@ class Builder:
                            "merge the two blocks")
                 continue
             hooks[hook.kind] = self.actions(hook.actions)
-        return m.State(name=d.name, doc=d.doc, led=led, motion=motion, initial="initial" in markers,
+        path_when = None
+        if d.path_when is not None:
+            typed = self.expr(d.path_when)
+            if typed.type.kind not in ("bool", "error"):
+                self.error("E409", f"`path when` needs a condition, not {typed.type}", d.path_when.span,
+                           "e.g. state Subgoal path when placed { ... }")
+            path_when = typed.expr
+        return m.State(name=d.name, doc=d.doc, led=led, motion=motion, path_when=path_when,
+                       initial="initial" in markers,
                        terminal="terminal" in markers, path="path" in markers, idle="idle" in markers,
                        on_entry=hooks.get("entry", ()), on_exit=hooks.get("exit", ()),
                        on_tick=hooks.get("tick", ()), location=location(d.name_span))

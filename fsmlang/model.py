@@ -151,6 +151,7 @@ class State(Node):
     terminal: bool = False
     path: bool = False  # part of the formed path (for path metrics)
     idle: bool = False  # not active: resting robots cost no resources (for resource metrics)
+    path_when: Expr | None = None  # `path when COND`: a robot is on the path while COND holds
     on_entry: tuple[Action, ...] = ()
     on_exit: tuple[Action, ...] = ()
     on_tick: tuple[Action, ...] = ()

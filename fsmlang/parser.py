@@ -249,12 +249,14 @@ class _Build(Transformer_NonRecursive):
 
     def state(self, meta, c):
         name, rest = c[0], c[1:]
-        markers, doc, leds, moves, hooks = [], "", [], [], []
+        markers, doc, leds, moves, hooks, path_when = [], "", [], [], [], None
         for item in rest:
             if isinstance(item, Token) and item.type == "STRING":
                 doc = _unquote(item)
             elif isinstance(item, tuple) and item[0] == "marker":
                 markers.append((item[1], item[2]))
+                if len(item) > 3:
+                    path_when = item[3]
             elif isinstance(item, tuple) and item[0] == "led":
                 leds.append(item[1:])
             elif isinstance(item, tuple) and item[0] == "move":
@@ -262,10 +264,13 @@ class _Build(Transformer_NonRecursive):
             elif isinstance(item, s.Hook):
                 hooks.append(item)
         return s.StateDecl(str(name), tuple(markers), doc, tuple(leds), tuple(moves), tuple(hooks),
-                           self._span(meta), self._tok(name))
+                           self._span(meta), self._tok(name), path_when)
 
     def marker(self, meta, c):
         return ("marker", str(c[0]), self._tok(c[0]))
+
+    def path_when(self, meta, c):
+        return ("marker", "path", self._tok(c[0]), c[1])
 
     def led(self, meta, c):
         return ("led", c[0], self._span(meta))

@@ -186,6 +186,7 @@ class StateDecl:
     hooks: tuple[Hook, ...]
     span: Span
     name_span: Span
+    path_when: Expr | None = None  # `path when COND`: on the path only while COND holds
 
 
 @dataclass(frozen=True, slots=True)

@@ -78,6 +78,7 @@ class CompiledState:
     on_entry: object
     on_exit: object
     on_tick: object
+    path_when: object  # None: every robot of a `path` state is on the path
     transitions: list  # (transition index, guard fn or None, actions fn or None), in order
 
 
@@ -110,6 +111,7 @@ class Program:
     def _compile_state(self, i: int, s: m.State) -> CompiledState:
         return CompiledState(
             index=i, state=s, led=self._expr(s.led),
+            path_when=None if s.path_when is None else self._expr(s.path_when),
             motion=None if s.motion is None else self._expr(s.motion),
             on_entry=self._actions(s.on_entry), on_exit=self._actions(s.on_exit),
             on_tick=self._actions(s.on_tick), transitions=[])
@@ -416,6 +418,18 @@ class Run:
         payload[~alive] = 0
         self.tick += 1
         return wheels, leds, payload
+
+    def on_path(self, alive: np.ndarray) -> np.ndarray:
+        """Which robots form the path now: alive, in a `path` state, and its `when` holding."""
+        on = self.program.path_states[self.state] & alive
+        for cs in self.program.states:
+            if cs.path_when is None or not cs.state.path:
+                continue
+            idx = np.flatnonzero(on & (self.state == cs.index))
+            if idx.size:
+                holds = np.broadcast_to(np.asarray(cs.path_when(self, idx), dtype=bool), idx.shape)
+                on[idx[~holds]] = False
+        return on
 
     def _groups(self, alive: np.ndarray) -> list[np.ndarray]:
         """The alive robots of each state, in index order (one sort instead of a scan per state)."""

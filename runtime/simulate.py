@@ -98,7 +98,7 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
         t0 = wallclock.perf_counter()
         wheels, leds, payload = run.step(percepts, world.alive)
         interpreter_time += wallclock.perf_counter() - t0
-        on_path = program.path_states[run.state] & world.alive
+        on_path = run.on_path(world.alive)
         active = ~program.idle_states[run.state] & world.alive
         metrics.update(tick, world.position, on_path, active)
         if trace is not None:

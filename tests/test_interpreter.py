@@ -201,3 +201,18 @@ def test_initial_state_entry_actions_run_once_at_the_start():
     for _ in range(3):
         run.step(quiet(2), np.ones(2, bool))
     assert run.vars["entered"].tolist() == [1, 1]
+
+
+def test_path_when_puts_robots_on_the_path_only_while_it_holds():
+    prog = program("""
+        var placed = false
+        state A initial path when placed { led red on tick { placed = id > 0 } }
+        state B path { led blue }
+        transition t: A -> B when id == 2
+        transition u: B -> A when false
+    """)
+    run = start(prog, 3)
+    run.step(quiet(3), ALIVE)
+    # robot 0 is in A but not placed; robot 1 placed; robot 2 moved to B (unconditional)
+    assert run.on_path(ALIVE).tolist() == [False, True, True]
+    assert run.on_path(np.array([True, False, True])).tolist() == [False, False, True]
