@@ -260,8 +260,15 @@ def replay_after_simulate(writer, meta: dict, args) -> int:
 
 
 def cmd_replay(args) -> int:
-    """``fsmlang replay TRACE -o OUT``."""
-    return _report(write_replay, args.trace, args.output, frame=args.frame, **_replay_kw(args))
+    """``fsmlang replay TRACE -o OUT [--screenshot PNG]``."""
+    rc = _report(write_replay, args.trace, args.output, frame=args.frame, **_replay_kw(args))
+    if rc or not args.screenshot:
+        return rc
+    if Path(args.output).suffix.lower() != ".html":
+        print("error: --screenshot photographs the HTML viewer; give -o OUT.html", file=sys.stderr)
+        return 2
+    frame = 10**9 if args.frame < 0 else args.frame  # the page clamps: -1 means the last frame
+    return _report(screenshot, args.output, args.screenshot, frame=frame)
 
 
 def cmd_plot(args) -> int:
@@ -279,6 +286,8 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", default="run.html",
                    help="OUT.html, .gif, .mp4 or .png (by suffix; default run.html)")
     p.add_argument("--frame", type=int, default=-1, help="PNG: which trace record (default last)")
+    p.add_argument("--screenshot", metavar="PNG",
+                   help="also photograph the HTML viewer at --frame in headless chromium (needs playwright)")
     add_replay_options(p)
     p.set_defaults(run=cmd_replay)
 

@@ -301,3 +301,26 @@ def test_cli_replay_and_plot(tmp_path, capsys):
                             fps=None, scale=None)
     assert replay_after_simulate(w, tr.meta, ns) == 0
     assert (tmp_path / "sim.html").read_text().count("fsmlang-replay/1") == 1
+
+
+def test_replay_command_takes_a_screenshot_of_the_viewer(tmp_path):
+    import importlib.util
+    import shutil
+    import subprocess
+    import sys
+
+    from fsmlang.cli import main
+
+    if importlib.util.find_spec("playwright") is None or not (shutil.which("chromium") or Path("/usr/bin/chromium").exists()):
+        pytest.skip("needs playwright and Debian's chromium")
+    trace = tmp_path / "run.npz"
+    assert main(["simulate", "behaviors/subgoal.fsm", "--robots", "8", "--max-ticks", "40", "--quiet",
+                 "--trace", str(trace)]) == 0
+    shot = tmp_path / "shot.png"
+    # its own process: this module's other tests hold a Playwright session open
+    cli = [sys.executable, "-c", "import sys; from fsmlang.cli import main; sys.exit(main(sys.argv[1:]))"]
+    done = subprocess.run(cli + ["replay", str(trace), "-o", str(tmp_path / "run.html"), "--screenshot", str(shot)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["replay", str(trace), "-o", str(tmp_path / "run.gif"), "--screenshot", str(shot)]) == 2
