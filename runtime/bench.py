@@ -61,7 +61,14 @@ def run_bench(args) -> int:
     graph = load_graph(args.behavior or str(DEFAULT_BEHAVIOR))
     if graph is None:
         return 1
-    sizes = [int(x) for x in str(args.robots).split(",") if x.strip()]
+    try:
+        sizes = [int(x) for x in str(args.robots).split(",") if x.strip()]
+    except ValueError:
+        print(f"error: --robots {args.robots}: give swarm sizes like 100,1000,10000", file=sys.stderr)
+        return 2
+    if not sizes or min(sizes) < 1:
+        print("error: --robots needs swarm sizes of at least 1 robot", file=sys.stderr)
+        return 2
     rows = []
     for n in sizes:
         print(f"bench: {n} robots x {args.ticks} ticks ...", file=sys.stderr)

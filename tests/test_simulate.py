@@ -96,3 +96,9 @@ def test_failed_robots_stop_and_go_dark():
     assert dead.sum() == 5
     assert np.array_equal(pos[-1, dead], pos[25, dead])  # failed by tick 20: no move since
     assert (led[-1, dead] == 0).all()
+
+
+@pytest.mark.parametrize("value", ["abc", "0", ""])
+def test_bad_bench_sizes_are_exit_2(value, capsys):
+    assert main(["bench", "--robots", value]) == 2
+    assert "--robots" in capsys.readouterr().err
