@@ -377,11 +377,8 @@ class Builder:
             hooks[hook.kind] = self.actions(hook.actions)
         path_when = None
         if d.path_when is not None:
-            typed = self.expr(d.path_when)
-            if typed.type.kind not in ("bool", "error"):
-                self.error("E409", f"`path when` needs a condition, not {typed.type}", d.path_when.span,
-                           "e.g. state Subgoal path when placed { ... }")
-            path_when = typed.expr
+            path_when = self.condition(d.path_when, "E409", "`path when` needs a condition",
+                                       "e.g. state Subgoal path when placed { ... }")
         return m.State(name=d.name, doc=d.doc, led=led, motion=motion, path_when=path_when,
                        initial="initial" in markers,
                        terminal="terminal" in markers, path="path" in markers, idle="idle" in markers,
@@ -408,11 +405,8 @@ class Builder:
                                _suggest(name, states) or "declare it with: state NAME { ... }")
             guard = None
             if d.guard is not None:
-                typed = self.expr(d.guard)
-                if typed.type.kind not in ("bool", "error"):
-                    self.error("E404", f"the guard is {typed.type}, not a boolean", d.guard.span,
-                               "compare it: e.g. time_in_state > 5s")
-                guard = typed.expr
+                guard = self.condition(d.guard, "E404", "the guard is not a boolean",
+                                       "compare it: e.g. time_in_state > 5s")
             actions = self.actions(d.actions)
             if not ok:
                 self.usage.dropped_edges.append(_edge(d, states))
@@ -426,13 +420,18 @@ class Builder:
     def actions(self, actions) -> tuple:
         return tuple(a for a in (self.action(x) for x in actions) if a is not None)
 
+    def condition(self, e, code: str, what: str, hint: str) -> m.Expr:
+        """Type ``e`` where a boolean is required (a guard, an `if`, `path when`)."""
+        typed = self.expr(e)
+        if typed.type.kind not in ("bool", "error"):
+            self.error(code, f"{what}: it is {typed.type}", e.span, hint)
+        return typed.expr
+
     def action(self, a) -> m.Action | None:
         if isinstance(a, s.If):
-            cond = self.expr(a.condition)
-            if cond.type.kind not in ("bool", "error"):
-                self.error("E409", f"the condition is {cond.type}, not a boolean", a.condition.span,
-                           "compare it, e.g. `if visits > 0 { ... }`")
-            return m.If(condition=cond.expr, then=self.actions(a.then), otherwise=self.actions(a.otherwise))
+            cond = self.condition(a.condition, "E409", "the condition is not a boolean",
+                                  "compare it, e.g. `if visits > 0 { ... }`")
+            return m.If(condition=cond, then=self.actions(a.then), otherwise=self.actions(a.otherwise))
         name = a.target
         value = self.expr(a.value)
         if name in self.vars:

@@ -30,26 +30,30 @@ import statistics
 from collections import defaultdict
 from pathlib import Path
 
+from runtime.arena import PAPER_ASTAR_M
+
 # The paper's Table III, by our arena names (its environments 1..8). Times are ARGoS steps
 # (ticks of 0.1 s), lengths metres, resource reduction per cent.
 PAPER_TABLE_III: dict[str, dict[str, float]] = {
-    "open1": {"env": 1, "time_subgoal": 4677, "time_ta": 5047, "astar_m": 5.00,
+    "open1": {"env": 1, "time_subgoal": 4677, "time_ta": 5047,
               "path_subgoal_m": 6.57, "path_ta_m": 5.015, "resource_reduction_pct": 77.1},
-    "open2": {"env": 2, "time_subgoal": 7348, "time_ta": 2389, "astar_m": 5.64,
+    "open2": {"env": 2, "time_subgoal": 7348, "time_ta": 2389,
               "path_subgoal_m": 7.375, "path_ta_m": 5.22, "resource_reduction_pct": 75.4},
-    "open3": {"env": 3, "time_subgoal": 5977, "time_ta": 5026, "astar_m": 6.645,
+    "open3": {"env": 3, "time_subgoal": 5977, "time_ta": 5026,
               "path_subgoal_m": 7.475, "path_ta_m": 5.93, "resource_reduction_pct": 75.4},
-    "obstacle1": {"env": 4, "time_subgoal": 9754, "time_ta": 8383, "astar_m": 7.215,
+    "obstacle1": {"env": 4, "time_subgoal": 9754, "time_ta": 8383,
                   "path_subgoal_m": 9.88, "path_ta_m": 7.91, "resource_reduction_pct": 52.5},
-    "obstacle2": {"env": 5, "time_subgoal": 10124, "time_ta": 8164, "astar_m": 7.945,
+    "obstacle2": {"env": 5, "time_subgoal": 10124, "time_ta": 8164,
                   "path_subgoal_m": 7.515, "path_ta_m": 7.31, "resource_reduction_pct": 49.2},
-    "obstacle3": {"env": 6, "time_subgoal": 14471, "time_ta": 15280, "astar_m": 8.625,
+    "obstacle3": {"env": 6, "time_subgoal": 14471, "time_ta": 15280,
                   "path_subgoal_m": 10.05, "path_ta_m": 9.155, "resource_reduction_pct": 47.1},
-    "complex1": {"env": 7, "time_subgoal": 10464, "time_ta": 7679, "astar_m": 7.155,
+    "complex1": {"env": 7, "time_subgoal": 10464, "time_ta": 7679,
                  "path_subgoal_m": 7.115, "path_ta_m": 7.295, "resource_reduction_pct": 76.2},
-    "complex2": {"env": 8, "time_subgoal": 20123, "time_ta": 19770, "astar_m": 9.56,
+    "complex2": {"env": 8, "time_subgoal": 20123, "time_ta": 19770,
                  "path_subgoal_m": 10.57, "path_ta_m": 10.46, "resource_reduction_pct": 42.9},
 }
+for _name, _row in PAPER_TABLE_III.items():  # the A* column lives with the arenas
+    _row["astar_m"] = PAPER_ASTAR_M[_name]
 TABLE_III_ROBOTS = 100
 """Table III does not say its swarm size; the evaluation ran 60..100 robots. We compare at 100
 (the largest), or at the sweep's largest size when 100 is not swept."""
