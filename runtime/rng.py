@@ -20,6 +20,7 @@ _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
 _TO_UNIT = 1.0 / 9007199254740992.0  # 2**-53
+_MASK = 0xFFFFFFFFFFFFFFFF
 
 # Streams the runtime itself uses; call sites in controllers get small ints from the interpreter,
 # so the runtime's own streams sit far above them.
@@ -44,16 +45,28 @@ def _mix(z: np.ndarray) -> np.ndarray:
     return z ^ (z >> _S31)
 
 
+def _mix_int(z: int) -> int:
+    """:func:`_mix` on one Python int (exact: the same bits as the uint64 array version)."""
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK
+    return z ^ (z >> 31)
+
+
+def _chain(h: int, x: int) -> int:
+    return _mix_int(h ^ ((x + 0x9E3779B97F4A7C15) & _MASK))
+
+
 def bits(seed: int, stream: int, tick: int, keys, draw: int = 0) -> np.ndarray:
     """64 random bits per key: ``uint64`` array shaped like ``keys``."""
+    # The prefix (seed, stream, tick, draw) is one number: Python ints, not 1-element arrays.
+    h = _mix_int(((seed & _MASK) + 0x9E3779B97F4A7C15) & _MASK)
+    h = _chain(h, stream & _MASK)
+    h = _chain(h, tick & _MASK)
+    if draw:
+        h = _chain(h, draw & _MASK)
     with np.errstate(over="ignore"):
-        h = _mix(_u64(seed & 0xFFFFFFFFFFFFFFFF) + _GOLDEN)
-        h = _mix(h ^ (_u64(stream & 0xFFFFFFFFFFFFFFFF) + _GOLDEN))
-        h = _mix(h ^ (_u64(tick & 0xFFFFFFFFFFFFFFFF) + _GOLDEN))
-        if draw:
-            h = _mix(h ^ (_u64(draw) + _GOLDEN))
         k = _u64(keys)
-        return _mix(h ^ (k * _GOLDEN + _GOLDEN))
+        return _mix(np.uint64(h) ^ (k * _GOLDEN + _GOLDEN))
 
 
 def uniform01(seed: int, stream: int, tick: int, robots, draw: int = 0) -> np.ndarray:
