@@ -96,7 +96,9 @@ class Program:
         self.terminal_states = np.array([s.terminal for s in graph.states], dtype=bool)
         self.labels = [t.label for t in graph.transitions]
         self.fields = {f.name: f for f in (graph.message.fields if graph.message else ())}
-        self.message_size = graph.message.size if graph.message else 0
+        # Bytes each robot sends: the layout's size; a behaviour without a layout sends ARGoS's
+        # default 10 bytes, all zero.
+        self.message_size = graph.message.size if graph.message else 10
         self._var_types = {v.name: v.type for v in graph.variables}
         self.steering = {name: float(self.params.get(name, spec[1]))
                          for name, spec in catalogue.ROBOT_PARAMETERS.items()}
@@ -214,7 +216,9 @@ class Program:
         # messages only; everything else is computed once per tick for the whole swarm and kept
         # until an action changes what it reads (the versions of those names).
         cacheable = not (reads and pred_args)
-        random = e.name in ("chance", "uniform", "wander")
+        # Random primitives and those that keep per-robot state between ticks belong to their
+        # call site: each site draws its own numbers and keeps its own state.
+        random = e.name in ("chance", "uniform", "wander", "toward_light_around", "away_from_light_around")
         stream = {"stream": e.site} if random else {}
         # Identical calls in several states share one value; random ones keep their site.
         site = (e.site,) if random else expr_text(e)
@@ -267,7 +271,7 @@ class Program:
             then, otherwise = self._actions(a.then), self._actions(a.otherwise)
 
             def run_if(run, idx):
-                c = np.broadcast_to(np.asarray(cond(run, idx), dtype=bool), idx.shape)
+                c = _holds(cond(run, idx), idx)
                 if then is not None and c.any():
                     then(run, idx[c])
                 if otherwise is not None and not c.all():
@@ -298,6 +302,12 @@ class Program:
         return Run(self, n, seed, ctx)
 
 
+def _holds(value, robots: np.ndarray) -> np.ndarray:
+    """A condition's value as one bool per robot of ``robots`` (a constant holds for all)."""
+    value = np.asarray(value, dtype=bool)
+    return value if value.shape == robots.shape else np.broadcast_to(value, robots.shape)
+
+
 def _divide(a, b):
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.divide(a, b)
@@ -322,6 +332,8 @@ class Run:
         self._received: dict = {}
         self.vars = {}
         self.fields = {name: np.zeros(n, dtype=_dtype(f.type)) for name, f in program.fields.items()}
+        self._payload = np.zeros((n, program.message_size), dtype=np.uint8)
+        self._encoded: dict[str, int] = {}  # field -> the version its bytes in _payload encode
         self.mechanism = np.zeros(n, dtype=np.int8)
         self.transition_counts = np.zeros(len(program.labels), dtype=np.int64)
         self.fired = np.full(n, -1, dtype=np.int16)  # transition fired this tick, -1 none
@@ -355,8 +367,13 @@ class Run:
         return self._received[name]
 
     def payload(self) -> np.ndarray:
-        out = np.zeros((self.n, self.program.message_size), dtype=np.uint8)
+        """Every robot's message bytes (a fresh array). A field's bytes are encoded again only
+        after an action has written the field (its version, see ``_call``)."""
         for name, f in self.program.fields.items():
+            version = self.versions.get(name, 0)
+            if self._encoded.get(name) == version:
+                continue
+            self._encoded[name] = version
             values = self.fields[name]
             if f.encoding == "flag":
                 counts = values.astype(np.int64) != 0
@@ -364,11 +381,11 @@ class Run:
                 counts = np.clip(np.rint(np.asarray(values, dtype=np.float64) / f.scale), 0, f.max_count)
             counts = counts.astype(np.int64)
             if f.encoding == "u16":
-                out[:, f.offset] = counts >> 8
-                out[:, f.offset + 1] = counts & 0xFF
+                self._payload[:, f.offset] = counts >> 8
+                self._payload[:, f.offset + 1] = counts & 0xFF
             else:
-                out[:, f.offset] = counts
-        return out
+                self._payload[:, f.offset] = counts
+        return self._payload.copy()
 
     def step(self, percepts, alive: np.ndarray):
         """One control step on this tick's percepts: returns (wheels (N,2), leds (N,), payload)."""
@@ -393,7 +410,7 @@ class Run:
                 if guard is None:
                     fire, remaining = remaining, remaining[:0]
                 else:
-                    g = np.broadcast_to(np.asarray(guard(self, remaining), dtype=bool), remaining.shape)
+                    g = _holds(guard(self, remaining), remaining)
                     fire, remaining = remaining[g], remaining[~g]
                 if fire.size:
                     self._fire(cs, t_index, actions, fire)
@@ -427,7 +444,7 @@ class Run:
                 continue
             idx = np.flatnonzero(on & (self.state == cs.index))
             if idx.size:
-                holds = np.broadcast_to(np.asarray(cs.path_when(self, idx), dtype=bool), idx.shape)
+                holds = _holds(cs.path_when(self, idx), idx)
                 on[idx[~holds]] = False
         return on
 
