@@ -314,12 +314,15 @@ SEES_IJ = np.uint8(2)  # robot i's camera sees robot j (j lit, within camera ran
 SEES_JI = np.uint8(4)  # robot j's camera sees robot i
 TOUCH_BIT = np.uint8(8)  # close enough for the proximity rays to reach the other's disc
 OCCLUDABLE = np.uint8(7)
+SEES = np.uint8(6)  # SEES_IJ | SEES_JI: the camera needs the pair's angle
 
 
 @_threaded(1, PARALLEL_MIN_PAIRS)
 def classify_pairs(pos, pairs, alive, lit, rab_range, camera_range, touch):
-    """Per unordered pair ``pairs[k] = (i, j)``: distance, world-frame angle from i to j, and
-    flag bits (``RAB_BIT``, ``SEES_IJ``, ``SEES_JI``, ``TOUCH_BIT``)."""
+    """Per unordered pair ``pairs[k] = (i, j)``: distance, world-frame angle from i to j (for
+    the pairs a camera sees; 0 for the others, whose messages' bearings
+    :func:`message_bearings` computes when they are read), and flag bits (``RAB_BIT``,
+    ``SEES_IJ``, ``SEES_JI``, ``TOUCH_BIT``)."""
     p_total = pairs.shape[0]
     dist = np.empty(p_total, dtype=np.float64)
     ang = np.zeros(p_total, dtype=np.float64)
@@ -340,7 +343,7 @@ def classify_pairs(pos, pairs, alive, lit, rab_range, camera_range, touch):
                     f |= SEES_IJ
                 if lit[a]:
                     f |= SEES_JI
-        if f & OCCLUDABLE:
+        if f & SEES:
             ang[k] = math.atan2(dy, dx)
         flags[k] = f
     return dist, ang, flags
@@ -373,18 +376,25 @@ def _before(ra, sa, rb, sb):
 
 
 @numba.njit(cache=True)
-def _sort_segment(rng_, snd, ang, a, b):
-    """Insertion sort of entries ``a:b`` by (range, sender), moving the three arrays together:
-    near-linear on the distance-bucketed segments :func:`pair_csr` fills."""
+def _sort_segment(rng_, snd, ang, a, b, with_angles):
+    """Insertion sort of entries ``a:b`` by (range, sender), moving the arrays together (``ang``
+    too when ``with_angles``): near-linear on the distance-bucketed segments :func:`pair_csr`
+    fills."""
+    g = 0.0
     for q in range(a + 1, b):
-        r, s, g = rng_[q], snd[q], ang[q]
+        r, s = rng_[q], snd[q]
+        if with_angles:
+            g = ang[q]
         p = q
         while p > a and _before(r, s, rng_[p - 1], snd[p - 1]):
             rng_[p] = rng_[p - 1]
             snd[p] = snd[p - 1]
-            ang[p] = ang[p - 1]
+            if with_angles:
+                ang[p] = ang[p - 1]
             p -= 1
-        rng_[p], snd[p], ang[p] = r, s, g
+        rng_[p], snd[p] = r, s
+        if with_angles:
+            ang[p] = g
 
 
 @numba.njit(cache=True, inline="always")
@@ -408,6 +418,8 @@ def pair_csr(pairs, dist, ang, flags, bit_ij, bit_ji, drop, noise, x_recv, x_sen
     is not empty); ``noise`` (empty or ``(2P,)``, same indexing) is added to the range, clipped
     at 0. ``x_*`` are extra entries (the camera's landmarks). Ranges are ``<= limit``.
 
+    With ``ang`` empty no bearings are made (the returned bearing array is empty).
+
     A counting sort by (receiver, range bucket) -- ``n_buckets`` buckets of ``limit /
     n_buckets`` -- places the entries in pair order (the k-d tree's, which keeps the writes
     local), leaving an insertion sort little to do. Returns ``start (n+1)``, ``receiver``,
@@ -415,6 +427,7 @@ def pair_csr(pairs, dist, ang, flags, bit_ij, bit_ji, drop, noise, x_recv, x_sen
     p_total = pairs.shape[0]
     use_drop = drop.shape[0] > 0
     use_noise = noise.shape[0] > 0
+    with_angles = ang.shape[0] > 0
     nb = n * n_buckets
     scale = n_buckets / limit
     cnt = np.zeros(nb + 1, dtype=np.int64)
@@ -437,7 +450,7 @@ def pair_csr(pairs, dist, ang, flags, bit_ij, bit_ji, drop, noise, x_recv, x_sen
     start[n] = m
     o_send = np.empty(m, dtype=np.int32)
     o_range = np.empty(m, dtype=np.float64)
-    o_ang = np.empty(m, dtype=np.float64)
+    o_ang = np.empty(m if with_angles else 0, dtype=np.float64)
     for k in range(p_total):
         f = flags[k]
         if f & bit_ij and not (use_drop and drop[2 * k]):
@@ -447,7 +460,8 @@ def pair_csr(pairs, dist, ang, flags, bit_ij, bit_ji, drop, noise, x_recv, x_sen
             cnt[q] += 1
             o_send[p] = pairs[k, 1]
             o_range[p] = rr
-            o_ang[p] = ang[k]
+            if with_angles:
+                o_ang[p] = ang[k]
         if f & bit_ji and not (use_drop and drop[2 * k + 1]):
             rr = _range(dist[k], noise, 2 * k + 1, use_noise)
             q = _slot(pairs[k, 1], rr, n_buckets, scale)
@@ -455,30 +469,57 @@ def pair_csr(pairs, dist, ang, flags, bit_ij, bit_ji, drop, noise, x_recv, x_sen
             cnt[q] += 1
             o_send[p] = pairs[k, 0]
             o_range[p] = rr
-            o_ang[p] = ang[k] + math.pi
+            if with_angles:
+                o_ang[p] = ang[k] + math.pi
     for k in range(x_recv.shape[0]):
         q = _slot(x_recv[k], x_dist[k], n_buckets, scale)
         p = cnt[q]
         cnt[q] += 1
         o_send[p] = x_send[k]
         o_range[p] = x_dist[k]
-        o_ang[p] = x_ang[k]
+        if with_angles:
+            o_ang[p] = x_ang[k]
     o_recv = np.empty(m, dtype=np.int32)
-    two_pi = 2.0 * math.pi
     for r in prange(n):
         a, b = start[r], start[r + 1]
         if b - a > 1:
-            _sort_segment(o_range, o_send, o_ang, a, b)
+            _sort_segment(o_range, o_send, o_ang, a, b, with_angles)
         h = heading[r]
         for p in range(a, b):
             o_recv[p] = r
-            x = o_ang[p] - h  # within (-3 pi, 3 pi): wrap to (-pi, pi]
-            while x > math.pi:
-                x -= two_pi
-            while x <= -math.pi:
-                x += two_pi
-            o_ang[p] = x
+            if with_angles:
+                o_ang[p] = _in_frame(o_ang[p], h)
     return start, o_recv, o_send, o_range, o_ang
+
+
+@numba.njit(cache=True, inline="always")
+def _in_frame(world_angle, heading):
+    """A world-frame angle within (-2 pi, 2 pi) in the frame of a robot with ``heading``,
+    wrapped to (-pi, pi]."""
+    x = world_angle - heading  # within (-3 pi, 3 pi)
+    while x > math.pi:
+        x -= 2.0 * math.pi
+    while x <= -math.pi:
+        x += 2.0 * math.pi
+    return x
+
+
+@_threaded(0, PARALLEL_MIN_ROBOTS)
+def message_bearings(pos, heading, start, sender):
+    """Each message's bearing in its receiver's frame: the same bits :func:`pair_csr` gives
+    from :func:`classify_pairs`' angle of the pair (lower index first, so the angle is from
+    the lower-numbered robot to the other, plus pi for the message that robot receives)."""
+    n = start.shape[0] - 1
+    out = np.empty(sender.shape[0], dtype=np.float64)
+    for r in prange(n):
+        for p in range(start[r], start[r + 1]):
+            s = sender[p]
+            if r < s:
+                world = math.atan2(pos[s, 1] - pos[r, 1], pos[s, 0] - pos[r, 0])
+            else:
+                world = math.atan2(pos[r, 1] - pos[s, 1], pos[r, 0] - pos[s, 0]) + math.pi
+            out[p] = _in_frame(world, heading[r])
+    return out
 
 
 def buckets_for(entries: int, n: int) -> int:

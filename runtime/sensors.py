@@ -50,7 +50,8 @@ Ground: ``on_nest`` from ``arena.nest_contains``. Positioning: exact pose.
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from functools import cached_property
 from time import perf_counter
 from typing import TYPE_CHECKING
@@ -141,12 +142,21 @@ class Percepts:
     msg_receiver: np.ndarray  # (M,) int32
     msg_sender: np.ndarray  # (M,) int32
     msg_range: np.ndarray  # (M,) m
-    msg_bearing: np.ndarray  # (M,) rad, receiver's frame
     msg_data: np.ndarray  # (M, nbytes) uint8
+    # msg_bearing, (M,) rad in the receiver's frame: given, or made by this on first use
+    bearings: Callable[[], np.ndarray] | None = field(default=None, repr=False)
+    _msg_bearing: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n(self) -> int:
         return len(self.position)
+
+    @property
+    def msg_bearing(self) -> np.ndarray:
+        """(M,) rad: each message's sender in the receiver's frame."""
+        if self._msg_bearing is None:
+            self._msg_bearing = self.bearings()
+        return self._msg_bearing
 
     @cached_property
     def blob_receiver(self) -> np.ndarray:
@@ -185,8 +195,7 @@ class Percepts:
             msg_receiver=m_recv.astype(np.int32),
             msg_sender=np.array([e[1] for e in m], dtype=np.int32),
             msg_range=np.array([e[2] for e in m], dtype=np.float64),
-            msg_bearing=np.array([e[3] for e in m], dtype=np.float64),
-            msg_data=data,
+            msg_data=data, _msg_bearing=np.array([e[3] for e in m], dtype=np.float64),
         )
 
 
@@ -298,8 +307,9 @@ class Sensing:
             if cfg.rab_noise > 0.0:
                 noise = rng.normal(self.seed, rng.STREAM_RAB_NOISE, tick, keys) * cfg.rab_noise
         rab_limit = float(cfg.rab_range) + (8.0 * cfg.rab_noise if cfg.rab_noise > 0 else 0.0)
-        m_start, m_recv, m_send, m_range, m_bearing = kernels.pair_csr(
-            pairs, d, ang, flags, kernels.RAB_BIT, kernels.RAB_BIT, drop, noise,
+        # no bearings here: most controllers read none (see Percepts.msg_bearing)
+        m_start, m_recv, m_send, m_range, _ = kernels.pair_csr(
+            pairs, d, none_f, flags, kernels.RAB_BIT, kernels.RAB_BIT, drop, noise,
             none_i, none_i, none_f, none_f, n, hd, kernels.buckets_for(2 * len(pairs), n),
             max(rab_limit, 1e-9))
         m_data = kernels.gather_rows(payload, m_send)
@@ -334,12 +344,14 @@ class Sensing:
         on_nest = np.asarray(self.arena.nest_contains(pos), dtype=bool)
         timings["sensing"] = timings.get("sensing", 0.0) + perf_counter() - t2
 
-        return Percepts(
+        percepts = Percepts(
             position=pos.copy(), heading=hd.copy(), proximity=proximity, light=light,
             on_nest=on_nest, blob_start=b_start, blob_colour=b_colour, blob_distance=b_dist,
             blob_angle=b_angle, msg_start=m_start, msg_receiver=m_recv, msg_sender=m_send,
-            msg_range=m_range, msg_bearing=m_bearing, msg_data=m_data,
-        )
+            msg_range=m_range, msg_data=m_data)
+        percepts.bearings = lambda: kernels.message_bearings(percepts.position, percepts.heading,
+                                                             m_start, m_send)
+        return percepts
 
 
 def ray_angles_world(heading: np.ndarray) -> np.ndarray:
