@@ -99,11 +99,17 @@ def _unit(angle: np.ndarray) -> np.ndarray:
 
 
 def _normalised(v: np.ndarray, min_length: float = 0.0) -> np.ndarray:
-    length = np.hypot(v[:, 0], v[:, 1])
-    ok = length > min_length
-    out = np.zeros_like(v)
-    out[ok] = v[ok] / length[ok, None]
-    return out
+    length = np.hypot(v[:, 0], v[:, 1])[:, None]
+    return np.divide(v, length, out=np.zeros_like(v), where=length > min_length)
+
+
+def _per_percepts(ctx: Context, name: str, compute):
+    """``compute(ctx)``, kept for this tick's percepts: what several primitives read."""
+    kept = ctx.state.get(name)
+    if kept is None or kept[0] is not ctx.percepts:
+        kept = (ctx.percepts, compute(ctx))
+        ctx.state[name] = kept
+    return kept[1]
 
 
 # --------------------------------------------------------------------------- time, id, chance
@@ -197,17 +203,21 @@ def obstacle_near(ctx: Context, within=None) -> np.ndarray:
 def _blob_mask(ctx: Context, target, within=None) -> np.ndarray:
     """Blobs of ``target``: one bit mask for every robot, or (N,) masks (a target variable)."""
     p = ctx.percepts
-    colour = p.blob_colour.astype(np.int64)
     t = np.asarray(target, dtype=np.int64)
     if t.ndim:
         t = t[p.blob_receiver]
-    mask = ((t >> colour) & 1).astype(bool)
+    mask = (_per_percepts(ctx, "blob_bit", _blob_bit) & t) != 0
     if within is not None:
         w = np.asarray(within, dtype=np.float64)
         if w.ndim:
             w = w[p.blob_receiver]
         mask &= p.blob_distance <= w
     return mask
+
+
+def _blob_bit(ctx: Context) -> np.ndarray:
+    """(B,) int64: each blob's colour as a target bit (``1 << colour``)."""
+    return np.left_shift(1, ctx.percepts.blob_colour.astype(np.int64))
 
 
 def _nearest_blob(ctx: Context, target: int) -> np.ndarray:
@@ -301,10 +311,15 @@ def received_distance(ctx: Context, where) -> np.ndarray:
 # --------------------------------------------------------------------------- motions
 
 
+def _proximity_sum(ctx: Context) -> np.ndarray:
+    """(N, 2): the sum of the proximity readings as vectors along their rays."""
+    r = ctx.percepts.proximity
+    return np.stack([r @ _COS, r @ _SIN], axis=-1)
+
+
 @_impl("diffuse")
 def diffuse(ctx: Context) -> np.ndarray:
-    r = ctx.percepts.proximity
-    acc = np.stack([r @ _COS, r @ _SIN], axis=-1) / r.shape[1]
+    acc = _per_percepts(ctx, "proximity_sum", _proximity_sum) / ctx.percepts.proximity.shape[1]
     angle = np.arctan2(acc[:, 1], acc[:, 0])
     length = np.hypot(acc[:, 0], acc[:, 1])
     straight = (np.abs(angle) <= ctx.go_straight_angle) & (length < ctx.diffusion_delta)
@@ -315,21 +330,24 @@ def diffuse(ctx: Context) -> np.ndarray:
 
 @_impl("slide")
 def slide(ctx: Context, side) -> np.ndarray:
-    r = ctx.percepts.proximity
-    acc = np.stack([r @ _COS, r @ _SIN], axis=-1)
+    acc = _per_percepts(ctx, "proximity_sum", _proximity_sum)
     away = -_normalised(acc, 1e-9)
     s = np.sign(np.broadcast_to(np.asarray(side, dtype=np.float64), (ctx.n,)))
     return np.stack([-s * away[:, 1], s * away[:, 0]], axis=-1)
 
 
 def _light_vector(ctx: Context) -> np.ndarray:
+    return _per_percepts(ctx, "light_vector", _toward_light)
+
+
+def _toward_light(ctx: Context) -> np.ndarray:
     r = ctx.percepts.light
     return _normalised(np.stack([r @ _COS, r @ _SIN], axis=-1))
 
 
 @_impl("toward_light")
 def toward_light(ctx: Context) -> np.ndarray:
-    return _light_vector(ctx)
+    return _light_vector(ctx).copy()
 
 
 @_impl("away_from_light")
