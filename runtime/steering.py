@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 NO_TURN, SOFT_TURN, HARD_TURN = 0, 1, 2
@@ -43,28 +44,39 @@ def wheel_speeds(vectors: np.ndarray, mechanism: np.ndarray, hard: float = HARD_
     if mechanism.shape != (len(v),):
         raise ValueError(f"mechanism has shape {mechanism.shape}, expected ({len(v)},)")
     angle = np.arctan2(v[:, 1], v[:, 0])
-    a = np.abs(angle)
     base = np.minimum(np.hypot(v[:, 0], v[:, 1]), max_speed)
 
-    m = mechanism.astype(np.int8, copy=True)
-    m[(m == HARD_TURN) & (a <= soft)] = SOFT_TURN
-    s = m == SOFT_TURN
-    m[s & (a > hard)] = HARD_TURN
-    m[s & (a <= hard) & (a <= no_turn)] = NO_TURN
-    z = m == NO_TURN
-    m[z & (a > hard)] = HARD_TURN
-    m[z & (a <= hard) & (a > no_turn)] = SOFT_TURN
-    mechanism[...] = m
-
-    factor = (hard - a) / hard
-    s1 = np.where(m == SOFT_TURN, base * factor, base)
-    s2 = np.where(m == SOFT_TURN, base * (2.0 - factor), base)
-    hard_now = m == HARD_TURN
-    s1[hard_now] = -max_speed
-    s2[hard_now] = max_speed
-
     out = np.empty((len(v), 2), dtype=np.float64)
-    left = angle > 0.0
-    out[:, 0] = np.where(left, s1, s2)
-    out[:, 1] = np.where(left, s2, s1)
+    _turn(angle, np.abs(angle), base, mechanism, hard, soft, no_turn, max_speed, out)
     return out
+
+
+@numba.njit(cache=True)
+def _turn(angle, a, base, mechanism, hard, soft, no_turn, max_speed, out):
+    """The mechanism's update and the wheel speeds, robot by robot (see the module doc)."""
+    for i in range(a.shape[0]):
+        m = mechanism[i]
+        if m == HARD_TURN and a[i] <= soft:
+            m = SOFT_TURN
+        if m == SOFT_TURN:
+            if a[i] > hard:
+                m = HARD_TURN
+            elif a[i] <= no_turn:
+                m = NO_TURN
+        elif m == NO_TURN:
+            if a[i] > hard:
+                m = HARD_TURN
+            elif a[i] > no_turn:
+                m = SOFT_TURN
+        mechanism[i] = m
+        if m == HARD_TURN:
+            s1, s2 = -max_speed, max_speed
+        elif m == SOFT_TURN:
+            factor = (hard - a[i]) / hard
+            s1, s2 = base[i] * factor, base[i] * (2.0 - factor)
+        else:
+            s1, s2 = base[i], base[i]
+        if angle[i] > 0.0:  # the first speed goes to the inner wheel
+            out[i, 0], out[i, 1] = s1, s2
+        else:
+            out[i, 0], out[i, 1] = s2, s1
