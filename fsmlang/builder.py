@@ -802,8 +802,9 @@ def signature(prim: catalogue.Primitive) -> str:
     return f"{prim.name}({args}) -> {prim.result}"
 
 
-def load(path: str, text: str | None = None) -> Compiled:
+def load(path: str | os.PathLike, text: str | None = None) -> Compiled:
     """Build the graph of the behaviour in ``path`` (``text`` given: don't read the file)."""
+    path = os.fspath(path)
     if text is None:
         text = read_source(path)
     # Parsing and building allocate many small objects and free none of them meanwhile: the

@@ -100,6 +100,12 @@ PRIMITIVES: dict[str, Primitive] = {
            "ARGoS's diffusion: straight ahead unless the proximity rays see something, then away from it."),
         _p("toward_light", "motion", [], "vector", "Up the light's potential field: toward the nest."),
         _p("away_from_light", "motion", [], "vector", "Down the light's potential field: away from the nest."),
+        _p("toward_light_around", "motion", [("side", "number")], "vector",
+           "Up the light's field, around obstacles: a robot that meets an obstacle in the field's "
+           "way follows its boundary (on its left for side > 0, right for side < 0) until it is "
+           "2 % further up the field than where it met it (a Bug algorithm; no potential-field traps)."),
+        _p("away_from_light_around", "motion", [("side", "number")], "vector",
+           "Down the light's field, around obstacles (as `toward_light_around`)."),
         _p("wander", "motion", [("spread", "angle")], "vector",
            "A unit vector whose direction random-walks by up to `spread` each tick (per-robot seeded)."),
         _p("approach", "motion", [("target", "target")], "vector",

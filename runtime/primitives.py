@@ -38,7 +38,7 @@ import numpy as np
 
 from fsmlang.catalogue import PRIMITIVES
 from runtime import kernels, rng
-from runtime.sensors import SENSOR_ANGLES, Percepts, proximity_distance
+from runtime.sensors import RAY_OFFSET, RAY_SPACING, SENSOR_ANGLES, Percepts, proximity_distance
 from runtime.world import WorldConfig
 
 GO_STRAIGHT_ANGLE = math.radians(5.0)  # Table I: go straight angle range -5 .. +5 deg
@@ -353,6 +353,78 @@ def toward_light(ctx: Context) -> np.ndarray:
 @_impl("away_from_light")
 def away_from_light(ctx: Context) -> np.ndarray:
     return -_light_vector(ctx)
+
+
+# Bug-style navigation along the light's field (after Lumelsky and Stepanov's Bug algorithms).
+# Each robot keeps, per call site, whether it is following an obstacle's boundary and how far up
+# (or down) the field it was when it met the obstacle: it leaves the boundary only once it is
+# better off than there, so it cannot circle in a potential-field trap. A robot that has lost
+# the boundary (rounding a convex corner) turns toward its side for at most LOST_TICKS ticks.
+AROUND_MARGIN = 0.02  # leave the boundary 2 % up (or down) the field from where it was met
+AROUND_BLOCKED = 0.5  # the field points into the obstacle: cos(angle) above this
+AROUND_TURN = math.radians(60.0)  # heading toward the boundary's side when it is lost
+LOST_TICKS = 30
+NEIGHBOUR_RANGE = 0.35  # m: a robot this close (range-and-bearing) is not a boundary to follow
+NEIGHBOUR_RAYS = 2  # rays on each side of a neighbour's bearing that see it (+-37.5 deg)
+
+
+def _static_proximity(ctx: Context) -> np.ndarray:
+    """The proximity readings without the rays that look at a robot nearby, as ranged by the
+    range-and-bearing sensor (a robot is an obstacle to avoid, not a boundary to follow)."""
+    p = ctx.percepts
+    r = p.proximity
+    near = p.msg_range < NEIGHBOUR_RANGE
+    if not near.any():
+        return r
+    k = np.rint((p.msg_bearing[near] - RAY_OFFSET) / RAY_SPACING).astype(np.int64)
+    rows = p.msg_receiver[near].astype(np.int64)
+    mask = np.ones_like(r)
+    for d in range(-NEIGHBOUR_RAYS, NEIGHBOUR_RAYS + 1):
+        mask[rows, (k + d) % r.shape[1]] = 0.0
+    return r * mask
+
+
+def _around_light(ctx: Context, sign: float, side, stream: int) -> np.ndarray:
+    key = ("around", stream)
+    st = ctx.state.get(key)
+    if st is None or len(st["following"]) != ctx.n:
+        st = {"following": np.zeros(ctx.n, bool), "hit": np.zeros(ctx.n),
+              "lost": np.zeros(ctx.n, np.int64), "tick": -1}
+        ctx.state[key] = st
+    field = sign * _light_vector(ctx)
+    progress = sign * ctx.percepts.light.sum(axis=1)
+    r = _static_proximity(ctx)
+    acc = np.stack([r @ _COS, r @ _SIN], axis=-1)
+    near = np.hypot(acc[:, 0], acc[:, 1]) > 0.0
+    to_obstacle = _normalised(acc, 1e-12)
+    blocked = near & (np.einsum("ij,ij->i", to_obstacle, field) > AROUND_BLOCKED)
+    if st["tick"] != ctx.tick:  # the boundary-following state moves on once per tick
+        st["tick"] = ctx.tick
+        following = st["following"] & (ctx.ticks_in_state > 0)  # a new state starts afresh
+        start = ~following & blocked
+        st["hit"][start] = progress[start]
+        following |= start
+        st["lost"] = np.where(following & ~near, st["lost"] + 1, 0)
+        better = progress > st["hit"] + AROUND_MARGIN * np.abs(st["hit"])
+        following &= ~((better & ~blocked) | (st["lost"] > LOST_TICKS))
+        st["following"] = following
+    s = np.sign(np.broadcast_to(np.asarray(side, dtype=np.float64), (ctx.n,)))
+    s = np.where(s == 0, 1.0, s)
+    away = -to_obstacle
+    along = np.stack([-s * away[:, 1], s * away[:, 0]], axis=-1)
+    lost_wall = _unit(s * AROUND_TURN)
+    follow = np.where(near[:, None], along, lost_wall)
+    return np.where(st["following"][:, None], follow, field)
+
+
+@_impl("toward_light_around")
+def toward_light_around(ctx: Context, side, stream: int = 0) -> np.ndarray:
+    return _around_light(ctx, 1.0, side, stream)
+
+
+@_impl("away_from_light_around")
+def away_from_light_around(ctx: Context, side, stream: int = 0) -> np.ndarray:
+    return _around_light(ctx, -1.0, side, stream)
 
 
 @_impl("wander")

@@ -8,7 +8,7 @@
 from __future__ import annotations
 
 import time as wallclock
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -79,8 +79,8 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
              progress=None, stop_when_formed: bool = True, failures: dict[int, np.ndarray] | None = None,
              hold_ticks: int = 50) -> Result:
     started = wallclock.perf_counter()
-    config = config or WorldConfig()
     program = Program(graph, params)
+    config = replace(config or WorldConfig(), rab_bytes=program.message_size)  # the layout's bytes
     world = World(arena, robots, seed=seed, config=config)
     ctx = primitives.Context(percepts=None, tick=0, seed=seed, n=robots, config=config,
                              go_straight_angle=program.steering["go_straight_angle"],

@@ -1,0 +1,112 @@
+"""Bug-style navigation along the light's field (`toward_light_around`, `away_from_light_around`):
+the boundary-following rule on hand-built percepts, and robots trapped behind an obstacle that get
+home with it where the plain potential field keeps them there."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fsmlang.builder import load
+from runtime.arena import arena_from_dict
+from runtime.kernels import RAY_OFFSET, RAY_SPACING
+from runtime.primitives import IMPLEMENTATIONS, Context
+from runtime.sensors import Percepts
+
+LIGHT_AHEAD = np.zeros((1, 24))
+LIGHT_AHEAD[0, [23, 0]] = 0.5  # the light straight ahead (rays at -7.5 and +7.5 deg)
+WALL_AHEAD = np.zeros((1, 24))
+WALL_AHEAD[0, [23, 0]] = 1.0
+
+
+def _ctx(tick, proximity, light, messages=(), ticks_in_state=5, state=None):
+    p = Percepts.build(1, proximity=proximity, light=light, messages=messages)
+    return Context(percepts=p, tick=tick, seed=1, n=1, ticks_in_state=np.array([ticks_in_state]),
+                   state={} if state is None else state)
+
+
+def _around(ctx, side=1.0):
+    return IMPLEMENTATIONS["toward_light_around"](ctx, side=side, stream=3)
+
+
+def test_clear_way_goes_up_the_field():
+    v = _around(_ctx(0, np.zeros((1, 24)), LIGHT_AHEAD))
+    assert v[0] == pytest.approx([1.0, 0.0])
+
+
+def test_a_wall_in_the_way_is_followed_until_the_robot_is_better_off():
+    state = {}
+    # Tick 0: the wall is between the robot and the light: follow it, wall on the left (side > 0),
+    # i.e. away from it (backwards) turned left.
+    v = _around(_ctx(0, WALL_AHEAD, LIGHT_AHEAD, state=state), side=1.0)
+    assert v[0] == pytest.approx([0.0, -1.0], abs=1e-12)
+    # Tick 1: the wall is out of sight but the light is no brighter than where it was met: the
+    # robot turns toward its side to find the boundary again (it does not head for the light).
+    v = _around(_ctx(1, np.zeros((1, 24)), LIGHT_AHEAD, state=state), side=1.0)
+    assert v[0, 1] > 0.5 and v[0, 0] < 0.9
+    # Tick 2: clear, and the light reads 10 % brighter than where the wall was met: leave it.
+    v = _around(_ctx(2, np.zeros((1, 24)), 1.1 * LIGHT_AHEAD, state=state), side=1.0)
+    assert v[0] == pytest.approx([1.0, 0.0])
+
+
+def test_a_robot_in_the_way_is_not_a_boundary():
+    # The same readings, but a robot 20 cm straight ahead explains them (range-and-bearing).
+    neighbour = [(0, 1, 0.2, 0.0)]
+    v = _around(_ctx(0, WALL_AHEAD, LIGHT_AHEAD, messages=neighbour))
+    assert v[0] == pytest.approx([1.0, 0.0])
+    # ... while a robot beside (90 deg) does not hide a wall ahead.
+    beside = [(0, 1, 0.2, RAY_OFFSET + 6 * RAY_SPACING)]
+    v = _around(_ctx(0, WALL_AHEAD, LIGHT_AHEAD, messages=beside))
+    assert v[0] == pytest.approx([0.0, -1.0], abs=1e-12)
+
+
+def test_entering_a_state_starts_afresh():
+    state = {}
+    _around(_ctx(0, WALL_AHEAD, LIGHT_AHEAD, state=state))
+    v = _around(_ctx(1, np.zeros((1, 24)), LIGHT_AHEAD, state=state, ticks_in_state=0))
+    assert v[0] == pytest.approx([1.0, 0.0])
+
+
+def test_away_from_the_light_around_is_the_mirror():
+    v = IMPLEMENTATIONS["away_from_light_around"](_ctx(0, np.zeros((1, 24)), LIGHT_AHEAD), side=1.0)
+    assert v[0] == pytest.approx([-1.0, 0.0])
+
+
+# A pocket: a box hangs from the top wall between the robots and the light; the robots start
+# in the corner behind it, where the light's field pushes them into the box.
+POCKET = {
+    "name": "pocket", "description": "robots behind a box hanging from the top wall",
+    "size": [8.0, 4.0], "goal": [7.5, 0.5],
+    "nest": {"rect": [0.2, 0.5, 2.2, 3.5]},
+    "light": {"position": [1.2, 2.0], "intensity": 3.0},
+    "obstacle": [{"rect": [3.6, 0.8, 4.4, 4.0]}],
+    "start": {"rect": [4.55, 2.6, 5.6, 3.8]},
+}
+
+HOMING = """
+behavior homing "go home from behind an obstacle"
+var side = 1
+state Home initial "up the light's field" {{
+  led cyan
+  move {move}
+  on entry {{ side = if chance(0.5) then 1 else -1 }}
+}}
+state Home2 terminal "home" {{ led white move hold }}
+transition a "home": Home -> Home2 when on_nest
+"""
+
+
+@pytest.mark.parametrize("move, all_home", [
+    ("toward_light_around(side) + 0.3 * diffuse", True),
+    ("toward_light + diffuse + 1.5 * slide(side)", False),
+])
+def test_robots_behind_an_obstacle_get_home_only_around_it(tmp_path, move, all_home):
+    from runtime.simulate import simulate
+
+    path = tmp_path / "homing.fsm"
+    path.write_text(HOMING.format(move=move))
+    compiled = load(path)
+    assert compiled.ok, compiled.diagnostics
+    home = [simulate(compiled.graph, arena_from_dict(POCKET), 6, seed, max_ticks=6000).summary()
+            ["state_counts"]["Home2"] for seed in (1, 2)]
+    assert (sum(home) == 12) is all_home, home
