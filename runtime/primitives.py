@@ -373,11 +373,15 @@ def _static_proximity(ctx: Context) -> np.ndarray:
     range-and-bearing sensor (a robot is an obstacle to avoid, not a boundary to follow)."""
     p = ctx.percepts
     r = p.proximity
-    near = p.msg_range < NEIGHBOUR_RANGE
-    if not near.any():
+    near = np.flatnonzero(p.msg_range < NEIGHBOUR_RANGE)
+    if not near.size:
         return r
-    k = np.rint((p.msg_bearing[near] - RAY_OFFSET) / RAY_SPACING).astype(np.int64)
     rows = p.msg_receiver[near].astype(np.int64)
+    # The bearings of these few messages (the sensor's, from the poses; computing every
+    # message's bearing would cost more than the rest of the tick's control).
+    d = p.position[p.msg_sender[near]] - p.position[rows]
+    bearing = np.arctan2(d[:, 1], d[:, 0]) - p.heading[rows]
+    k = np.rint((bearing - RAY_OFFSET) / RAY_SPACING).astype(np.int64)
     mask = np.ones_like(r)
     for d in range(-NEIGHBOUR_RAYS, NEIGHBOUR_RAYS + 1):
         mask[rows, (k + d) % r.shape[1]] = 0.0

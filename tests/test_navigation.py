@@ -4,12 +4,13 @@ home with it where the plain potential field keeps them there."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from fsmlang.builder import load
 from runtime.arena import arena_from_dict
-from runtime.kernels import RAY_OFFSET, RAY_SPACING
 from runtime.primitives import IMPLEMENTATIONS, Context
 from runtime.sensors import Percepts
 
@@ -51,13 +52,17 @@ def test_a_wall_in_the_way_is_followed_until_the_robot_is_better_off():
 
 def test_a_robot_in_the_way_is_not_a_boundary():
     # The same readings, but a robot 20 cm straight ahead explains them (range-and-bearing).
-    neighbour = [(0, 1, 0.2, 0.0)]
-    v = _around(_ctx(0, WALL_AHEAD, LIGHT_AHEAD, messages=neighbour))
-    assert v[0] == pytest.approx([1.0, 0.0])
+    def two(neighbour_at):
+        prox = np.vstack([WALL_AHEAD, np.zeros((1, 24))])
+        light = np.vstack([LIGHT_AHEAD, LIGHT_AHEAD])
+        p = Percepts.build(2, position=[(0.0, 0.0), neighbour_at], proximity=prox, light=light,
+                           messages=[(0, 1, 0.2, math.atan2(neighbour_at[1], neighbour_at[0]))])
+        ctx = Context(percepts=p, tick=0, seed=1, n=2, ticks_in_state=np.array([5, 5]), state={})
+        return _around(ctx)[0]
+
+    assert two((0.2, 0.0)) == pytest.approx([1.0, 0.0])
     # ... while a robot beside (90 deg) does not hide a wall ahead.
-    beside = [(0, 1, 0.2, RAY_OFFSET + 6 * RAY_SPACING)]
-    v = _around(_ctx(0, WALL_AHEAD, LIGHT_AHEAD, messages=beside))
-    assert v[0] == pytest.approx([0.0, -1.0], abs=1e-12)
+    assert two((0.0, 0.2)) == pytest.approx([0.0, -1.0], abs=1e-12)
 
 
 def test_entering_a_state_starts_afresh():
