@@ -89,6 +89,8 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
     metrics = Metrics(robots, config.tick, config.camera_range, nest_beacon(arena), tuple(arena.goal),
                       arena.obstacle_union(), hold_ticks=hold_ticks)
     percepts = world.sense(np.full(robots, palette.OFF), run.payload())
+    for phase in world.timings:  # the timings cover the ticks only, not this first look
+        world.timings[phase] = 0.0
     interpreter_time = 0.0
     tick = 0
     loop_started = wallclock.perf_counter()

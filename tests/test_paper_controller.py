@@ -44,13 +44,20 @@ def test_task_allocation_engages_n_robots_and_rests_the_others():
     assert needed >= 3  # n = s*t/v + delta, delta = 3
     assert counts[labels["m"]] == needed  # exactly the first n answering robots are engaged
     assert int(run.vars["engaged"].sum()) == needed
-    # the others hear the termination and rest in the nest
+    # the others hear the termination and rest in the nest (l); no engaged robot rests by l
+    # (engaged robots rest only once the path is formed, a)
+    rested_by_l = np.zeros(n, bool)
+    engaged_rested_by_l = np.zeros(n, bool)
     for _ in range(1500):
         percepts = world.step(wheels, leds, payload)
         wheels, leds, payload = run.step(percepts, world.alive)
+        by_l = run.fired == labels["l"]
+        rested_by_l |= by_l
+        engaged_rested_by_l |= by_l & run.vars["engaged"]
     resting = run.state == program.state_index["Resting"]
     assert resting.sum() >= 0.8 * (n - needed - 1)
-    assert not (resting & run.vars["engaged"]).any()
+    assert rested_by_l.sum() >= 0.5 * (n - needed - 1)
+    assert not engaged_rested_by_l.any()
 
 
 @pytest.mark.slow
