@@ -19,6 +19,7 @@ A robot that has failed does nothing: LED off, wheels still, nothing sent.
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 
 import numpy as np
@@ -216,9 +217,9 @@ class Program:
         # messages only; everything else is computed once per tick for the whole swarm and kept
         # until an action changes what it reads (the versions of those names).
         cacheable = not (reads and pred_args)
-        # Random primitives and those that keep per-robot state between ticks belong to their
-        # call site: each site draws its own numbers and keeps its own state.
-        random = e.name in ("chance", "uniform", "wander", "toward_light_around", "away_from_light_around")
+        # Primitives that take a `stream` (random ones, and those keeping per-robot state between
+        # ticks) belong to their call site: each site draws its own numbers, keeps its own state.
+        random = "stream" in inspect.signature(impl).parameters
         stream = {"stream": e.site} if random else {}
         # Identical calls in several states share one value; random ones keep their site.
         site = (e.site,) if random else expr_text(e)

@@ -311,10 +311,19 @@ def received_distance(ctx: Context, where) -> np.ndarray:
 # --------------------------------------------------------------------------- motions
 
 
+def _ray_sum(readings: np.ndarray) -> np.ndarray:
+    """(N, 2): the sum of 24 readings (proximity or light) as vectors along their rays."""
+    return np.stack([readings @ _COS, readings @ _SIN], axis=-1)
+
+
 def _proximity_sum(ctx: Context) -> np.ndarray:
-    """(N, 2): the sum of the proximity readings as vectors along their rays."""
-    r = ctx.percepts.proximity
-    return np.stack([r @ _COS, r @ _SIN], axis=-1)
+    return _ray_sum(ctx.percepts.proximity)
+
+
+def _along(away: np.ndarray, side) -> np.ndarray:
+    """``away`` (N, 2) turned 90 degrees to the left where ``side`` > 0, right where < 0."""
+    s = np.sign(np.broadcast_to(np.asarray(side, dtype=np.float64), (len(away),)))
+    return np.stack([-s * away[:, 1], s * away[:, 0]], axis=-1)
 
 
 @_impl("diffuse")
@@ -331,9 +340,7 @@ def diffuse(ctx: Context) -> np.ndarray:
 @_impl("slide")
 def slide(ctx: Context, side) -> np.ndarray:
     acc = _per_percepts(ctx, "proximity_sum", _proximity_sum)
-    away = -_normalised(acc, 1e-9)
-    s = np.sign(np.broadcast_to(np.asarray(side, dtype=np.float64), (ctx.n,)))
-    return np.stack([-s * away[:, 1], s * away[:, 0]], axis=-1)
+    return _along(-_normalised(acc, 1e-9), side)
 
 
 def _light_vector(ctx: Context) -> np.ndarray:
@@ -341,8 +348,7 @@ def _light_vector(ctx: Context) -> np.ndarray:
 
 
 def _toward_light(ctx: Context) -> np.ndarray:
-    r = ctx.percepts.light
-    return _normalised(np.stack([r @ _COS, r @ _SIN], axis=-1))
+    return _normalised(_ray_sum(ctx.percepts.light))
 
 
 @_impl("toward_light")
@@ -397,8 +403,7 @@ def _around_light(ctx: Context, sign: float, side, stream: int) -> np.ndarray:
         ctx.state[key] = st
     field = sign * _light_vector(ctx)
     progress = sign * ctx.percepts.light.sum(axis=1)
-    r = _static_proximity(ctx)
-    acc = np.stack([r @ _COS, r @ _SIN], axis=-1)
+    acc = _ray_sum(_static_proximity(ctx))
     near = np.hypot(acc[:, 0], acc[:, 1]) > 0.0
     to_obstacle = _normalised(acc, 1e-12)
     blocked = near & (np.einsum("ij,ij->i", to_obstacle, field) > AROUND_BLOCKED)
@@ -412,12 +417,8 @@ def _around_light(ctx: Context, sign: float, side, stream: int) -> np.ndarray:
         better = progress > st["hit"] + AROUND_MARGIN * np.abs(st["hit"])
         following &= ~((better & ~blocked) | (st["lost"] > LOST_TICKS))
         st["following"] = following
-    s = np.sign(np.broadcast_to(np.asarray(side, dtype=np.float64), (ctx.n,)))
-    s = np.where(s == 0, 1.0, s)
-    away = -to_obstacle
-    along = np.stack([-s * away[:, 1], s * away[:, 0]], axis=-1)
-    lost_wall = _unit(s * AROUND_TURN)
-    follow = np.where(near[:, None], along, lost_wall)
+    s = np.where(np.asarray(side) < 0, -1.0, 1.0)  # side 0 follows on the left
+    follow = np.where(near[:, None], _along(-to_obstacle, s), _unit(np.broadcast_to(s * AROUND_TURN, (ctx.n,))))
     return np.where(st["following"][:, None], follow, field)
 
 
