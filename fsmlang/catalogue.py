@@ -102,7 +102,8 @@ PRIMITIVES: dict[str, Primitive] = {
         _p("away_from_light", "motion", [], "vector", "Down the light's potential field: away from the nest."),
         _p("toward_light_around", "motion", [("side", "number")], "vector",
            "Up the light's field, around obstacles: a robot that meets an obstacle in the field's "
-           "way follows its boundary (on its left for side > 0, right for side < 0) until it is "
+           "way follows its boundary (on its left for side > 0, right for side < 0; for side 0 on "
+           "the side the field leans toward along the obstacle where it meets it) until it is "
            "2 % further up the field than where it met it (a Bug algorithm; no potential-field traps)."),
         _p("away_from_light_around", "motion", [("side", "number")], "vector",
            "Down the light's field, around obstacles (as `toward_light_around`)."),

@@ -18,6 +18,8 @@ from pathlib import Path
 from runtime.arena import arena_from_dict
 
 WARMUP_TICKS = 5
+# a small swarm runs 3 s first: past the first trip's 1 s budget, so every state's kernels load
+WARMUP_SMALL = (100, 30)
 DEFAULT_BEHAVIOR = Path(__file__).resolve().parent.parent / "behaviors" / "subgoal.fsm"
 
 
@@ -41,6 +43,9 @@ def bench_one(graph, n: int, ticks: int) -> dict:
 
     arena = scaled_arena(n)
     config = WorldConfig(camera_range=1.0, rab_range=3.0, line_of_sight=True, substeps=10)
+    small, small_ticks = WARMUP_SMALL
+    simulate(graph, scaled_arena(small), small, seed=1, max_ticks=small_ticks, config=config,
+             stop_when_formed=False)
     simulate(graph, arena, n, seed=1, max_ticks=WARMUP_TICKS, config=config, stop_when_formed=False)
     result = simulate(graph, arena, n, seed=1, max_ticks=ticks, config=config, stop_when_formed=False)
     wall = sum(result.timings.values())  # the ticks alone: building the world is not counted

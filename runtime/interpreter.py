@@ -223,26 +223,28 @@ class Program:
         stream = {"stream": e.site} if random else {}
         # Identical calls in several states share one value; random ones keep their site.
         site = (e.site,) if random else expr_text(e)
+        args = [(name, fn, pred_args.get(name)) for name, fn in arg_fns.items()]
 
         def whole(run, robots):
             """The primitive for every robot (see above)."""
             if cacheable:
-                key = (site, *(run.versions.get(v, 0) for v in reads)) if reads else site
-                if key in run.cache:
-                    return run.cache[key]
-            kwargs = {}
-            for name, fn in arg_fns.items():
-                if name not in pred_args:
+                key = (site, *[run.versions.get(v, 0) for v in reads]) if reads else site
+                value = run.cache.get(key)
+                if value is not None:
+                    return value
+            kwargs = dict(stream)
+            for name, fn, kind in args:
+                if kind is None:
                     kwargs[name] = fn(run, run.everyone)
                 elif cacheable:
                     kwargs[name] = fn(run, slice(None))
                 else:
                     rows = run.message_rows(robots)
                     full = np.zeros(len(run.percepts.msg_receiver),
-                                    dtype=bool if pred_args[name] == "pred" else np.float64)
+                                    dtype=bool if kind == "pred" else np.float64)
                     full[rows] = fn(run, rows)
                     kwargs[name] = full
-            value = impl(run.ctx, **kwargs, **stream)
+            value = impl(run.ctx, **kwargs)
             if cacheable:
                 run.cache[key] = value
             return value
@@ -357,12 +359,12 @@ class Run:
         """A field's value in every message received this tick (SI units)."""
         if name not in self._received:
             f = self.program.fields[name]
-            data = self.percepts.msg_data
-            column = data[:, f.offset]
+            byte = self.percepts.msg_byte
+            column = byte(f.offset)
             if f.encoding == "flag":
                 self._received[name] = column != 0
             elif f.encoding == "u16":
-                self._received[name] = (column * 256.0 + data[:, f.offset + 1]) * f.scale
+                self._received[name] = (column * 256.0 + byte(f.offset + 1)) * f.scale
             else:
                 self._received[name] = column * f.scale
         return self._received[name]
@@ -403,7 +405,9 @@ class Run:
             first = program.states[int(self.state[0])] if self.n else None
             if first is not None and first.on_entry is not None:
                 first.on_entry(self, np.flatnonzero(alive))
-        for cs, idx in zip(program.states, self._groups(alive), strict=True):
+        groups = self._groups(alive)
+        moved = self.versions.get(STATE, 0)
+        for cs, idx in zip(program.states, groups, strict=True):
             remaining = idx
             for t_index, guard, actions in cs.transitions:
                 if remaining.size == 0:
@@ -415,7 +419,8 @@ class Run:
                     fire, remaining = remaining[g], remaining[~g]
                 if fire.size:
                     self._fire(cs, t_index, actions, fire)
-        groups = self._groups(alive)
+        if self.versions.get(STATE, 0) != moved:  # a transition fired: regroup
+            groups = self._groups(alive)
         for cs, idx in zip(program.states, groups, strict=True):
             if idx.size and cs.on_tick is not None:
                 cs.on_tick(self, idx)
@@ -431,9 +436,10 @@ class Run:
         st = program.steering
         wheels = wheel_speeds(vectors, self.mechanism, st["hard_turn_angle"], st["soft_turn_angle"],
                               st["no_turn_angle"], st["max_speed"])
-        wheels[~alive] = 0.0
         payload = self.payload()
-        payload[~alive] = 0
+        if not alive.all():
+            wheels[~alive] = 0.0
+            payload[~alive] = 0
         self.tick += 1
         return wheels, leds, payload
 

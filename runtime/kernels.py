@@ -7,9 +7,15 @@
   the edges near each robot and against neighbouring robot discs.
 * :func:`classify_pairs` / :func:`occlude_pairs`: distances and flag bits for the k-d tree's
   neighbour pairs; :func:`pair_csr` turns them into receiver-major arrays sorted by range within
-  each receiver (camera blobs and range-and-bearing messages), bearings included.
+  each receiver (camera blobs and range-and-bearing messages), bearings included;
+  :func:`camera_from_messages` picks the camera's blobs out of the messages when those hold them.
 * :func:`light_kernel`, :func:`proximity_readings`: the light and proximity sensor models.
 * ``seg_*``: reductions over those receiver segments, for the primitives.
+* :func:`normalised`, :func:`diffuse`, :func:`near_messages`, :func:`static_proximity`,
+  :func:`around_light`: the per-robot arithmetic of motion primitives (``diffuse``, the Bug-style
+  ``toward_light_around``), in the same floating-point operations as their numpy form: the
+  transcendental functions and the ray sums (matrix products) stay in numpy, whose SIMD loops
+  and BLAS may round differently from a scalar loop.
 
 All kernels are ``numba.njit(cache=True)``: the first call in a fresh checkout compiles (a few
 seconds), later processes load the cached machine code. Kernels with a ``prange`` loop exist
@@ -278,19 +284,29 @@ def proximity_edges(pos, heading, radius, reach, x0, y0, cell, nx, ny, cell_star
 
 
 @numba.njit(cache=True)
-def proximity_robots(pos, heading, i_idx, j_idx, radius, reach, out):
-    """The rays of both robots of each close pair against the other's disc (same convention
-    as :func:`proximity_edges`)."""
+def proximity_robots(pos, heading, pairs, flags, radius, reach, out):
+    """The rays of both robots of each close pair (``flags & TOUCH_BIT``) against the other's
+    disc (same convention as :func:`proximity_edges`). A robot's ray directions are computed
+    once, on first use."""
     lim = radius + reach
-    for k in range(i_idx.shape[0]):
+    ray_x = np.empty((pos.shape[0], N_RAYS), dtype=np.float64)
+    ray_y = np.empty((pos.shape[0], N_RAYS), dtype=np.float64)
+    known = np.zeros(pos.shape[0], dtype=np.bool_)
+    for k in range(pairs.shape[0]):
+        if not flags[k] & TOUCH_BIT:
+            continue
         for side in range(2):
-            a = i_idx[k] if side == 0 else j_idx[k]
-            b = j_idx[k] if side == 0 else i_idx[k]
+            a = pairs[k, 0] if side == 0 else pairs[k, 1]
+            b = pairs[k, 1] if side == 0 else pairs[k, 0]
+            if not known[a]:
+                for r in range(N_RAYS):
+                    ang = heading[a] + RAY_OFFSET + r * RAY_SPACING
+                    ray_x[a, r], ray_y[a, r] = math.cos(ang), math.sin(ang)
+                known[a] = True
             wx, wy = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1]
             cc = wx * wx + wy * wy - radius * radius
             for r in range(N_RAYS):
-                ang = heading[a] + RAY_OFFSET + r * RAY_SPACING
-                ux, uy = math.cos(ang), math.sin(ang)
+                ux, uy = ray_x[a, r], ray_y[a, r]
                 bb = wx * ux + wy * uy
                 disc = bb * bb - cc
                 if disc < 0.0:
@@ -522,6 +538,106 @@ def message_bearings(pos, heading, start, sender):
     return out
 
 
+@numba.njit(cache=True)
+def camera_from_messages(m_start, m_send, m_range, lit, camera_range, pos, heading, x_recv,
+                         x_send, x_dist, x_ang):
+    """The camera's blobs as :func:`pair_csr` makes them, from the range-and-bearing messages
+    when every pair the camera sees also sends (no drops, no range noise, the camera's range
+    within the messages'): the lit senders within ``camera_range`` (a prefix of each
+    receiver's messages, nearest first) in the messages' (range, sender) order, merged with
+    the extra entries ``x_*`` (the landmarks). The robots' bearings are those of
+    :func:`message_bearings`. Returns ``start``, ``sender``, ``range``, ``bearing``."""
+    n = m_start.shape[0] - 1
+    x_start = np.zeros(n + 1, dtype=np.int64)
+    for k in range(x_recv.shape[0]):
+        x_start[x_recv[k] + 1] += 1
+    for r in range(n):
+        x_start[r + 1] += x_start[r]
+    x_order = np.empty(x_recv.shape[0], dtype=np.int64)
+    fill = x_start[:n].copy()
+    for k in range(x_recv.shape[0]):
+        x_order[fill[x_recv[k]]] = k
+        fill[x_recv[k]] += 1
+    start = np.empty(n + 1, dtype=np.int64)
+    total = 0
+    for r in range(n):
+        start[r] = total
+        for p in range(m_start[r], m_start[r + 1]):
+            if not m_range[p] <= camera_range:  # nearest first: the rest are farther
+                break
+            if lit[m_send[p]]:
+                total += 1
+        total += x_start[r + 1] - x_start[r]
+    start[n] = total
+    o_send = np.empty(total, dtype=np.int32)
+    o_range = np.empty(total, dtype=np.float64)
+    o_ang = np.empty(total, dtype=np.float64)
+    for r in range(n):
+        a, b = x_start[r], x_start[r + 1]
+        for q in range(a + 1, b):  # the receiver's few extra entries, by (range, sender)
+            k = x_order[q]
+            j = q
+            while j > a and _before(x_dist[k], x_send[k], x_dist[x_order[j - 1]],
+                                    x_send[x_order[j - 1]]):
+                x_order[j] = x_order[j - 1]
+                j -= 1
+            x_order[j] = k
+        h = heading[r]
+        o = start[r]
+        q = a
+        for p in range(m_start[r], m_start[r + 1]):
+            s = m_send[p]
+            if not m_range[p] <= camera_range:
+                break
+            if not lit[s]:
+                continue
+            while q < b and _before(x_dist[x_order[q]], x_send[x_order[q]], m_range[p], s):
+                k = x_order[q]
+                o_send[o], o_range[o], o_ang[o] = x_send[k], x_dist[k], _in_frame(x_ang[k], h)
+                o += 1
+                q += 1
+            o_send[o], o_range[o] = s, m_range[p]
+            o += 1
+        while q < b:
+            k = x_order[q]
+            o_send[o], o_range[o], o_ang[o] = x_send[k], x_dist[k], _in_frame(x_ang[k], h)
+            o += 1
+            q += 1
+    # The robots' bearings: one atan2 per pair, for the entry of its lower-numbered robot and
+    # (plus pi) for the other's, found by (range, sender) in that robot's sorted entries.
+    done = np.zeros(total, dtype=np.bool_)
+    for r in range(n):
+        for o in range(start[r], start[r + 1]):
+            s = o_send[o]
+            if s >= n or done[o]:  # a landmark, or the other end of a pair already done
+                continue
+            if r < s:
+                world = math.atan2(pos[s, 1] - pos[r, 1], pos[s, 0] - pos[r, 0])
+                o_ang[o] = _in_frame(world, heading[r])
+                q = _find(o_range, o_send, start[s], start[s + 1], o_range[o], r)
+                if q >= 0:
+                    o_ang[q] = _in_frame(world + math.pi, heading[s])
+                    done[q] = True
+            else:
+                world = math.atan2(pos[r, 1] - pos[s, 1], pos[r, 0] - pos[s, 0]) + math.pi
+                o_ang[o] = _in_frame(world, heading[r])
+    return start, o_send, o_range, o_ang
+
+
+@numba.njit(cache=True, inline="always")
+def _find(rng_, snd, a, b, r, s):
+    """The index of entry (range ``r``, sender ``s``) in ``a:b``, sorted by (range, sender);
+    -1 when it is not there."""
+    lo, hi = a, b
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if _before(rng_[mid], snd[mid], r, s):
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo if lo < b and rng_[lo] == r and snd[lo] == s else -1
+
+
 def buckets_for(entries: int, n: int) -> int:
     """Range buckets per receiver for :func:`pair_csr`: about three entries per bucket."""
     return int(min(64, max(1, entries // max(1, 3 * n))))
@@ -601,6 +717,19 @@ def seg_first(start, mask):
 
 
 @numba.njit(cache=True)
+def seg_first_value(start, mask, values, empty):
+    """Per segment, ``values`` at the first entry where ``mask`` holds (``empty`` when none)."""
+    n = start.shape[0] - 1
+    out = np.full(n, empty, dtype=np.float64)
+    for i in range(n):
+        for p in range(start[i], start[i + 1]):
+            if mask[p]:
+                out[i] = values[p]
+                break
+    return out
+
+
+@numba.njit(cache=True)
 def seg_count(start, mask):
     n = start.shape[0] - 1
     out = np.zeros(n, dtype=np.int64)
@@ -610,6 +739,20 @@ def seg_count(start, mask):
             if mask[p]:
                 c += 1
         out[i] = c
+    return out
+
+
+@numba.njit(cache=True)
+def seg_any_bits(start, bits, target, distance, within):
+    """Per segment, whether an entry's ``bits`` share a bit with ``target`` at a ``distance``
+    of at most ``within``."""
+    n = start.shape[0] - 1
+    out = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        for p in range(start[i], start[i + 1]):
+            if bits[p] & target and distance[p] <= within:
+                out[i] = True
+                break
     return out
 
 
@@ -640,4 +783,117 @@ def seg_repel(start, mask, bearing):
             if mask[p]:
                 out[i, 0] -= math.cos(bearing[p])
                 out[i, 1] -= math.sin(bearing[p])
+    return out
+
+
+# --------------------------------------------------------------------------- motion primitives
+
+
+@numba.njit(cache=True)
+def normalised(v, min_length):
+    """Unit vectors along the rows of ``v`` (N, 2); zero where the length is at most
+    ``min_length``."""
+    n = v.shape[0]
+    out = np.zeros((n, 2), dtype=np.float64)
+    for i in range(n):
+        length = math.hypot(v[i, 0], v[i, 1])
+        if length > min_length:
+            out[i, 0], out[i, 1] = v[i, 0] / length, v[i, 1] / length
+    return out
+
+
+@numba.njit(cache=True)
+def diffuse(acc, angle, straight_angle, delta):
+    """``diffuse``'s vectors from the proximity readings' mean vector ``acc`` (N, 2) and its
+    ``angle``: straight ahead when the way is clear, else away from the obstacles."""
+    n = acc.shape[0]
+    out = np.empty((n, 2), dtype=np.float64)
+    for i in range(n):
+        ax, ay = acc[i, 0], acc[i, 1]
+        length = math.hypot(ax, ay)
+        if abs(angle[i]) <= straight_angle and length < delta:
+            out[i, 0], out[i, 1] = 1.0, 0.0
+        else:
+            ux, uy = (ax / length, ay / length) if length > 0.0 else (0.0, 0.0)
+            out[i, 0], out[i, 1] = -ux, -uy
+    return out
+
+
+@numba.njit(cache=True)
+def near_messages(msg_range, msg_receiver, msg_sender, pos, limit):
+    """The messages ranged closer than ``limit``: their receivers (int64) and the offsets
+    ``(K, 2)`` from receiver to sender."""
+    k_total = 0
+    for p in range(msg_range.shape[0]):
+        if msg_range[p] < limit:
+            k_total += 1
+    rows = np.empty(k_total, dtype=np.int64)
+    offset = np.empty((k_total, 2), dtype=np.float64)
+    k = 0
+    for p in range(msg_range.shape[0]):
+        if msg_range[p] < limit:
+            r, s = msg_receiver[p], msg_sender[p]
+            rows[k] = r
+            offset[k, 0] = pos[s, 0] - pos[r, 0]
+            offset[k, 1] = pos[s, 1] - pos[r, 1]
+            k += 1
+    return rows, offset
+
+
+@numba.njit(cache=True)
+def static_proximity(readings, rows, angle, heading, n_side):
+    """A copy of ``readings`` with the rays within ``n_side`` rays of each bearing ``angle[m] -
+    heading[rows[m]]`` (a neighbour's: world-frame angle, robot ``rows[m]``) set to 0."""
+    out = readings.copy()
+    k_total = readings.shape[1]
+    for m in range(rows.shape[0]):
+        bearing = angle[m] - heading[rows[m]]
+        k = int(np.rint((bearing - RAY_OFFSET) / RAY_SPACING))
+        for d in range(-n_side, n_side + 1):
+            out[rows[m], (k + d) % k_total] = 0.0
+    return out
+
+
+@numba.njit(cache=True)
+def around_light(acc_x, acc_y, light_vector, light_sum, sign, side, fresh, update, following,
+                 hit, lost, lean, blocked_cos, margin, lost_ticks, turn_x, turn_y):
+    """The boundary-following rule of ``runtime.primitives._around_light``, robot by robot.
+    ``acc_*``: the static proximity's ray sums; ``fresh``: not a new state; ``following``,
+    ``hit``, ``lost``, ``lean`` are the call site's state, moved on in place when ``update``
+    (``lean``: the side the field leans toward along the obstacle where it was met, +1 left, -1
+    right, followed where ``side`` is 0). ``turn_*``: the heading toward side ``s`` when the
+    boundary is lost, at index 0 for ``s < 0`` and 1 for ``s > 0``. Returns the (N, 2)
+    robot-frame vectors."""
+    n = acc_x.shape[0]
+    out = np.empty((n, 2), dtype=np.float64)
+    for i in range(n):
+        ax, ay = acc_x[i], acc_y[i]
+        length = math.hypot(ax, ay)
+        near = length > 0.0
+        tx, ty = (ax / length, ay / length) if length > 1e-12 else (0.0, 0.0)
+        fx, fy = sign * light_vector[i, 0], sign * light_vector[i, 1]
+        blocked = near and tx * fx + ty * fy > blocked_cos
+        if update:
+            progress = sign * light_sum[i]
+            f = following[i] and fresh[i]
+            if not f and blocked:
+                hit[i] = progress
+                # the left-hand boundary direction (away from it turned left) along the field
+                lean[i] = 1.0 if ty * fx - tx * fy >= 0.0 else -1.0
+                f = True
+            lost[i] = lost[i] + 1 if f and not near else 0
+            better = progress > hit[i] + margin * abs(hit[i])
+            if (better and not blocked) or lost[i] > lost_ticks:
+                f = False
+            following[i] = f
+        if not following[i]:
+            out[i, 0], out[i, 1] = fx, fy
+        else:
+            s = -1.0 if side[i] < 0 else (1.0 if side[i] > 0 else lean[i])
+            if near:  # along the boundary: away from it, turned toward the side
+                awx, awy = -tx, -ty
+                out[i, 0], out[i, 1] = -s * awy, s * awx
+            else:
+                j = 0 if s < 0 else 1
+                out[i, 0], out[i, 1] = turn_x[j], turn_y[j]
     return out

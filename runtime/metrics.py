@@ -9,8 +9,11 @@
   ``hold_ticks`` ticks (5 s by default); the formation tick is the first tick of that streak.
 * **settled**: after formation the path keeps improving (the heuristic optimisations move its
   robots); it is settled once its length has stayed within ``settle_tolerance`` (1 cm) for
-  ``settle_ticks`` ticks (10 s). A run stops when the path is settled; the reported path and
-  path length are the last ones found (the settled path, or the path at the time cap).
+  ``settle_ticks`` ticks (10 s), or at the latest ``settle_limit`` ticks (300 s) after the
+  formation tick: robots jostled by others can keep a formed path's length moving by more than
+  a centimetre for ever, and such a run would otherwise go on to the time cap. A run stops when
+  the path is settled; the reported path and path length are the last ones found (the settled
+  path, or the path at the time cap).
 * **active robot-seconds**: the sum over ticks of the alive robots in states not marked ``idle``,
   times the tick length. **engaged robots**: robots that were ever in a ``path`` state.
 """
@@ -65,6 +68,7 @@ class Metrics:
     hold_ticks: int = 50
     settle_ticks: int = 100
     settle_tolerance: float = 0.01
+    settle_limit: int = 3000
     active_ticks: int = 0
     streak_start: int | None = None
     formation_tick: int | None = None
@@ -103,6 +107,8 @@ class Metrics:
             self.recent.pop(0)
             if max(self.recent) - min(self.recent) <= self.settle_tolerance and self.settled_tick is None:
                 self.settled_tick = tick
+        if self.settled_tick is None and tick - self.formation_tick >= self.settle_limit:
+            self.settled_tick = tick
 
     @property
     def settled(self) -> bool:

@@ -38,7 +38,7 @@ import numpy as np
 
 from fsmlang.catalogue import PRIMITIVES
 from runtime import kernels, rng
-from runtime.sensors import RAY_OFFSET, RAY_SPACING, SENSOR_ANGLES, Percepts, proximity_distance
+from runtime.sensors import SENSOR_ANGLES, Percepts, proximity_distance
 from runtime.world import WorldConfig
 
 GO_STRAIGHT_ANGLE = math.radians(5.0)  # Table I: go straight angle range -5 .. +5 deg
@@ -91,7 +91,15 @@ def _impl(name: str):
 
 
 def _full(ctx: Context, x, dtype=np.float64) -> np.ndarray:
-    return np.array(np.broadcast_to(np.asarray(x, dtype=dtype), (ctx.n,)))
+    """A fresh ``(N,)`` array of ``x`` (a scalar or an ``(N,)`` array)."""
+    a = np.asarray(x, dtype=dtype)
+    return a.copy() if a.shape == (ctx.n,) else np.full(ctx.n, a, dtype=dtype)
+
+
+def _per_robot(x, n: int, dtype=np.float64) -> np.ndarray:
+    """``x`` as an ``(n,)`` array (a view where it is one already)."""
+    a = np.asarray(x, dtype=dtype)
+    return a if a.shape == (n,) else np.broadcast_to(a, (n,))
 
 
 def _unit(angle: np.ndarray) -> np.ndarray:
@@ -99,8 +107,8 @@ def _unit(angle: np.ndarray) -> np.ndarray:
 
 
 def _normalised(v: np.ndarray, min_length: float = 0.0) -> np.ndarray:
-    length = np.hypot(v[:, 0], v[:, 1])[:, None]
-    return np.divide(v, length, out=np.zeros_like(v), where=length > min_length)
+    """Unit vectors along ``v`` (N, 2); zero where ``|v|`` is at most ``min_length``."""
+    return kernels.normalised(np.ascontiguousarray(v, dtype=np.float64), float(min_length))
 
 
 def _per_percepts(ctx: Context, name: str, compute):
@@ -185,6 +193,10 @@ def on_nest(ctx: Context) -> np.ndarray:
 
 @_impl("light")
 def light(ctx: Context) -> np.ndarray:
+    return _per_percepts(ctx, "light_sum", _light_sum).copy()
+
+
+def _light_sum(ctx: Context) -> np.ndarray:
     return ctx.percepts.light.sum(axis=1)
 
 
@@ -226,6 +238,11 @@ def _nearest_blob(ctx: Context, target: int) -> np.ndarray:
 
 @_impl("camera.sees")
 def camera_sees(ctx: Context, target, within=None) -> np.ndarray:
+    if np.ndim(target) == 0 and np.ndim(within) == 0:  # one target and range for every robot
+        p = ctx.percepts
+        return kernels.seg_any_bits(p.blob_start, _per_percepts(ctx, "blob_bit", _blob_bit),
+                                    int(target), p.blob_distance,
+                                    np.inf if within is None else float(within))
     return kernels.seg_count(ctx.percepts.blob_start, _blob_mask(ctx, target, within)) > 0
 
 
@@ -301,11 +318,8 @@ def received_max(ctx: Context, field, where=None) -> np.ndarray:
 
 @_impl("received.distance")
 def received_distance(ctx: Context, where) -> np.ndarray:
-    k = kernels.seg_first(ctx.percepts.msg_start, _msg_mask(ctx, where))
-    rng_ = ctx.percepts.msg_range
-    if not len(rng_):
-        return np.full(ctx.n, np.inf)
-    return np.where(k >= 0, rng_[np.maximum(k, 0)], np.inf)
+    p = ctx.percepts
+    return kernels.seg_first_value(p.msg_start, _msg_mask(ctx, where), p.msg_range, np.inf)
 
 
 # --------------------------------------------------------------------------- motions
@@ -322,7 +336,7 @@ def _proximity_sum(ctx: Context) -> np.ndarray:
 
 def _along(away: np.ndarray, side) -> np.ndarray:
     """``away`` (N, 2) turned 90 degrees to the left where ``side`` > 0, right where < 0."""
-    s = np.sign(np.broadcast_to(np.asarray(side, dtype=np.float64), (len(away),)))
+    s = np.sign(_per_robot(side, len(away)))
     return np.stack([-s * away[:, 1], s * away[:, 0]], axis=-1)
 
 
@@ -330,11 +344,7 @@ def _along(away: np.ndarray, side) -> np.ndarray:
 def diffuse(ctx: Context) -> np.ndarray:
     acc = _per_percepts(ctx, "proximity_sum", _proximity_sum) / ctx.percepts.proximity.shape[1]
     angle = np.arctan2(acc[:, 1], acc[:, 0])
-    length = np.hypot(acc[:, 0], acc[:, 1])
-    straight = (np.abs(angle) <= ctx.go_straight_angle) & (length < ctx.diffusion_delta)
-    out = -_normalised(acc)
-    out[straight] = (1.0, 0.0)
-    return out
+    return kernels.diffuse(acc, angle, float(ctx.go_straight_angle), float(ctx.diffusion_delta))
 
 
 @_impl("slide")
@@ -366,6 +376,9 @@ def away_from_light(ctx: Context) -> np.ndarray:
 # (or down) the field it was when it met the obstacle: it leaves the boundary only once it is
 # better off than there, so it cannot circle in a potential-field trap. A robot that has lost
 # the boundary (rounding a convex corner) turns toward its side for at most LOST_TICKS ticks.
+# The side is the caller's (side > 0 left, < 0 right); side 0 takes the side the field leans
+# toward along the obstacle where the robot meets it (the less-bad way, as a plain potential
+# field would slide), kept until it leaves the boundary.
 AROUND_MARGIN = 0.02  # leave the boundary 2 % up (or down) the field from where it was met
 AROUND_BLOCKED = 0.5  # the field points into the obstacle: cos(angle) above this
 AROUND_TURN = math.radians(60.0)  # heading toward the boundary's side when it is lost
@@ -378,20 +391,18 @@ def _static_proximity(ctx: Context) -> np.ndarray:
     """The proximity readings without the rays that look at a robot nearby, as ranged by the
     range-and-bearing sensor (a robot is an obstacle to avoid, not a boundary to follow)."""
     p = ctx.percepts
-    r = p.proximity
-    near = np.flatnonzero(p.msg_range < NEIGHBOUR_RANGE)
-    if not near.size:
-        return r
-    rows = p.msg_receiver[near].astype(np.int64)
+    rows, d = kernels.near_messages(p.msg_range, p.msg_receiver, p.msg_sender, p.position,
+                                    NEIGHBOUR_RANGE)
+    if not len(rows):
+        return p.proximity
     # The bearings of these few messages (the sensor's, from the poses; computing every
     # message's bearing would cost more than the rest of the tick's control).
-    d = p.position[p.msg_sender[near]] - p.position[rows]
-    bearing = np.arctan2(d[:, 1], d[:, 0]) - p.heading[rows]
-    k = np.rint((bearing - RAY_OFFSET) / RAY_SPACING).astype(np.int64)
-    mask = np.ones_like(r)
-    for d in range(-NEIGHBOUR_RAYS, NEIGHBOUR_RAYS + 1):
-        mask[rows, (k + d) % r.shape[1]] = 0.0
-    return r * mask
+    angle = np.arctan2(d[:, 1], d[:, 0])
+    return kernels.static_proximity(p.proximity, rows, angle, p.heading, NEIGHBOUR_RAYS)
+
+
+# The heading toward the boundary's side when it is lost: x and y for side < 0, side > 0.
+_TURN_X, _TURN_Y = (np.ascontiguousarray(c) for c in _unit(np.array([-AROUND_TURN, AROUND_TURN])).T)
 
 
 def _around_light(ctx: Context, sign: float, side, stream: int) -> np.ndarray:
@@ -399,27 +410,18 @@ def _around_light(ctx: Context, sign: float, side, stream: int) -> np.ndarray:
     st = ctx.state.get(key)
     if st is None or len(st["following"]) != ctx.n:
         st = {"following": np.zeros(ctx.n, bool), "hit": np.zeros(ctx.n),
-              "lost": np.zeros(ctx.n, np.int64), "tick": -1}
+              "lost": np.zeros(ctx.n, np.int64), "lean": np.ones(ctx.n), "tick": -1}
         ctx.state[key] = st
-    field = sign * _light_vector(ctx)
-    progress = sign * ctx.percepts.light.sum(axis=1)
-    acc = _ray_sum(_static_proximity(ctx))
-    near = np.hypot(acc[:, 0], acc[:, 1]) > 0.0
-    to_obstacle = _normalised(acc, 1e-12)
-    blocked = near & (np.einsum("ij,ij->i", to_obstacle, field) > AROUND_BLOCKED)
-    if st["tick"] != ctx.tick:  # the boundary-following state moves on once per tick
-        st["tick"] = ctx.tick
-        following = st["following"] & (ctx.ticks_in_state > 0)  # a new state starts afresh
-        start = ~following & blocked
-        st["hit"][start] = progress[start]
-        following |= start
-        st["lost"] = np.where(following & ~near, st["lost"] + 1, 0)
-        better = progress > st["hit"] + AROUND_MARGIN * np.abs(st["hit"])
-        following &= ~((better & ~blocked) | (st["lost"] > LOST_TICKS))
-        st["following"] = following
-    s = np.where(np.asarray(side) < 0, -1.0, 1.0)  # side 0 follows on the left
-    follow = np.where(near[:, None], _along(-to_obstacle, s), _unit(np.broadcast_to(s * AROUND_TURN, (ctx.n,))))
-    return np.where(st["following"][:, None], follow, field)
+    static = _static_proximity(ctx)
+    update = st["tick"] != ctx.tick  # the boundary-following state moves on once per tick
+    st["tick"] = ctx.tick
+    side = np.ascontiguousarray(_per_robot(side, ctx.n))
+    light_sum = _per_percepts(ctx, "light_sum", _light_sum)
+    return kernels.around_light(
+        static @ _COS, static @ _SIN, _light_vector(ctx), light_sum, float(sign), side,
+        ctx.ticks_in_state > 0,  # a new state starts afresh
+        update, st["following"], st["hit"], st["lost"], st["lean"], AROUND_BLOCKED, AROUND_MARGIN,
+        LOST_TICKS, _TURN_X, _TURN_Y)
 
 
 @_impl("toward_light_around")

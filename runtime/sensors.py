@@ -142,7 +142,10 @@ class Percepts:
     msg_receiver: np.ndarray  # (M,) int32
     msg_sender: np.ndarray  # (M,) int32
     msg_range: np.ndarray  # (M,) m
-    msg_data: np.ndarray  # (M, nbytes) uint8
+    # msg_data, (M, nbytes) uint8: given, or gathered from the senders' payloads (N, nbytes)
+    # on first use (a controller reads a few bytes of each message, see msg_byte)
+    payloads: np.ndarray | None = field(default=None, repr=False)
+    _msg_data: np.ndarray | None = field(default=None, repr=False)
     # msg_bearing, (M,) rad in the receiver's frame: given, or made by this on first use
     bearings: Callable[[], np.ndarray] | None = field(default=None, repr=False)
     _msg_bearing: np.ndarray | None = field(default=None, repr=False)
@@ -157,6 +160,19 @@ class Percepts:
         if self._msg_bearing is None:
             self._msg_bearing = self.bearings()
         return self._msg_bearing
+
+    @property
+    def msg_data(self) -> np.ndarray:
+        """(M, nbytes) uint8: each message's bytes."""
+        if self._msg_data is None:
+            self._msg_data = kernels.gather_rows(self.payloads, self.msg_sender)
+        return self._msg_data
+
+    def msg_byte(self, offset: int) -> np.ndarray:
+        """(M,) uint8: byte ``offset`` of each message."""
+        if self._msg_data is None:
+            return self.payloads[:, offset][self.msg_sender]
+        return self._msg_data[:, offset]
 
     @cached_property
     def blob_receiver(self) -> np.ndarray:
@@ -195,7 +211,7 @@ class Percepts:
             msg_receiver=m_recv.astype(np.int32),
             msg_sender=np.array([e[1] for e in m], dtype=np.int32),
             msg_range=np.array([e[2] for e in m], dtype=np.float64),
-            msg_data=data, _msg_bearing=np.array([e[3] for e in m], dtype=np.float64),
+            _msg_data=data, _msg_bearing=np.array([e[3] for e in m], dtype=np.float64),
         )
 
 
@@ -271,8 +287,14 @@ class Sensing:
         else:
             pairs = np.zeros((0, 2), dtype=np.int64)
         lit = leds != palette.OFF
-        d, ang, flags = kernels.classify_pairs(pos, pairs, alive, lit, float(cfg.rab_range),
-                                               float(cfg.camera_range), touch)
+        # Without drops or range noise, the camera sees a subset of the messages (its range is
+        # the shorter): its blobs are then picked from them (see camera_from_messages), and the
+        # pairs need no camera bits.
+        blobs_from_messages = (cfg.rab_drop == 0.0 and cfg.rab_noise == 0.0
+                               and cfg.camera_range <= cfg.rab_range)
+        d, ang, flags = kernels.classify_pairs(
+            pos, pairs, alive, lit, float(cfg.rab_range),
+            -1.0 if blobs_from_messages else float(cfg.camera_range), touch)
         to_lm = self.landmarks[None, :, :] - pos[:, None, :]  # (N, 2 landmarks, 2)
         lm_d = np.hypot(to_lm[..., 0], to_lm[..., 1])
         lm_seen = alive[:, None] & (lm_d <= cfg.camera_range)
@@ -312,18 +334,23 @@ class Sensing:
             pairs, d, none_f, flags, kernels.RAB_BIT, kernels.RAB_BIT, drop, noise,
             none_i, none_i, none_f, none_f, n, hd, kernels.buckets_for(2 * len(pairs), n),
             max(rab_limit, 1e-9))
-        m_data = kernels.gather_rows(payload, m_send)
 
         # -- camera blobs (robots, then the landmarks as senders n, n+1) --------------------
         lm_r, lm_g = np.nonzero(lm_seen)
-        cam_share = min(1.0, (cfg.camera_range / r_pair) ** 2) if r_pair > 0 else 1.0
-        b_start, _, b_src, b_dist, b_angle = kernels.pair_csr(
-            pairs, d, ang, flags, kernels.SEES_IJ, kernels.SEES_JI, np.zeros(0, dtype=bool),
-            none_f, lm_r.astype(np.int64), (n + lm_g).astype(np.int64),
-            np.ascontiguousarray(lm_d[lm_r, lm_g]),
-            np.ascontiguousarray(np.arctan2(to_lm[lm_r, lm_g, 1], to_lm[lm_r, lm_g, 0])), n, hd,
-            kernels.buckets_for(int(2 * len(pairs) * cam_share), n),
-            max(float(cfg.camera_range), 1e-9))
+        x_recv, x_send = lm_r.astype(np.int64), (n + lm_g).astype(np.int64)
+        x_dist = np.ascontiguousarray(lm_d[lm_r, lm_g])
+        x_ang = np.ascontiguousarray(np.arctan2(to_lm[lm_r, lm_g, 1], to_lm[lm_r, lm_g, 0]))
+        if blobs_from_messages:
+            b_start, b_src, b_dist, b_angle = kernels.camera_from_messages(
+                m_start, m_send, m_range, lit, float(cfg.camera_range), pos, hd, x_recv, x_send,
+                x_dist, x_ang)
+        else:
+            cam_share = min(1.0, (cfg.camera_range / r_pair) ** 2) if r_pair > 0 else 1.0
+            b_start, _, b_src, b_dist, b_angle = kernels.pair_csr(
+                pairs, d, ang, flags, kernels.SEES_IJ, kernels.SEES_JI, np.zeros(0, dtype=bool),
+                none_f, x_recv, x_send, x_dist, x_ang, n, hd,
+                kernels.buckets_for(int(2 * len(pairs) * cam_share), n),
+                max(float(cfg.camera_range), 1e-9))
         b_colour = np.concatenate([leds, self.landmark_colours])[b_src]
 
         # -- proximity, light, ground -----------------------------------------------------
@@ -331,10 +358,7 @@ class Sensing:
         g = self.grid
         kernels.proximity_edges(pos, hd, FOOTBOT_RADIUS, cfg.proximity_range, g.x0, g.y0, g.cell,
                                 g.nx, g.ny, g.cell_start, g.cell_edges, g.edges, ray)
-        close = np.flatnonzero(flags & kernels.TOUCH_BIT)
-        if len(close):
-            kernels.proximity_robots(pos, hd, pairs[close, 0], pairs[close, 1], FOOTBOT_RADIUS,
-                                     cfg.proximity_range, ray)
+        kernels.proximity_robots(pos, hd, pairs, flags, FOOTBOT_RADIUS, cfg.proximity_range, ray)
         proximity = kernels.proximity_readings(ray, _PROX_SATURATION, _PROX_A, _PROX_B)
         if cfg.light_model not in ("argos", "paper"):
             raise ValueError(f"unknown light model {cfg.light_model!r} (use 'argos' or 'paper')")
@@ -348,7 +372,7 @@ class Sensing:
             position=pos.copy(), heading=hd.copy(), proximity=proximity, light=light,
             on_nest=on_nest, blob_start=b_start, blob_colour=b_colour, blob_distance=b_dist,
             blob_angle=b_angle, msg_start=m_start, msg_receiver=m_recv, msg_sender=m_send,
-            msg_range=m_range, msg_data=m_data)
+            msg_range=m_range, payloads=payload.copy())
         percepts.bearings = lambda: kernels.message_bearings(percepts.position, percepts.heading,
                                                              m_start, m_send)
         return percepts

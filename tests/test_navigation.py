@@ -50,6 +50,20 @@ def test_a_wall_in_the_way_is_followed_until_the_robot_is_better_off():
     assert v[0] == pytest.approx([1.0, 0.0])
 
 
+def test_side_zero_follows_the_way_the_field_leans_and_keeps_it():
+    lean_left = np.zeros((1, 24))
+    lean_left[0, [0, 1]] = 0.5  # the light 15 deg to the left of the wall ahead
+    lean_right = np.zeros((1, 24))
+    lean_right[0, [22, 23]] = 0.5
+    assert _around(_ctx(0, WALL_AHEAD, lean_left), side=0.0)[0] == pytest.approx([0.0, 1.0], abs=1e-12)
+    state = {}
+    assert _around(_ctx(0, WALL_AHEAD, lean_right, state=state), side=0.0)[0] == pytest.approx(
+        [0.0, -1.0], abs=1e-12)
+    # Chosen where the wall was met: the field leaning the other way later does not turn it.
+    assert _around(_ctx(1, WALL_AHEAD, lean_left, state=state), side=0.0)[0] == pytest.approx(
+        [0.0, -1.0], abs=1e-12)
+
+
 def test_a_robot_in_the_way_is_not_a_boundary():
     # The same readings, but a robot 20 cm straight ahead explains them (range-and-bearing).
     def two(neighbour_at):

@@ -1,0 +1,62 @@
+"""The run's metrics (runtime.metrics): the path chain, formation and settling."""
+
+import numpy as np
+import pytest
+import shapely
+
+from runtime.metrics import Metrics, chain
+
+NEST, GOAL = (0.0, 0.0), (2.7, 0.0)
+
+
+def _metrics(**kw) -> Metrics:
+    return Metrics(n=4, tick_seconds=0.1, link_range=1.0, nest=NEST, goal=GOAL, obstacles=None,
+                   hold_ticks=5, **kw)
+
+
+def _line(jitter: float = 0.0) -> np.ndarray:
+    """Two robots on the nest-goal line (links of 0.9 m), pushed ``jitter`` off it, and two far
+    off it."""
+    return np.array([[0.9, jitter], [1.8, -jitter], [0.0, 3.0], [3.0, 3.0]])
+
+
+ON = np.array([True, True, False, False])
+
+
+def test_chain_needs_every_link_within_range_and_in_sight():
+    length, route = chain(_line()[:2], NEST, GOAL, 1.0, None)
+    assert length == pytest.approx(2.7)
+    assert route == [NEST, (0.9, 0.0), (1.8, 0.0), GOAL]
+    assert chain(_line()[:1], NEST, GOAL, 1.0, None) is None  # a 1.8 m gap
+    wall = shapely.box(1.3, -1.0, 1.4, 1.0)
+    assert chain(_line()[:2], NEST, GOAL, 1.0, wall) is None  # the middle link is blocked
+
+
+def test_formation_needs_the_path_for_hold_ticks():
+    mt = _metrics()
+    for tick in range(4):
+        mt.update(tick, _line(), ON, ON)
+    assert not mt.formed
+    mt.update(4, _line(), np.zeros(4, bool), ON)  # broken: the streak starts again
+    for tick in range(5, 10):
+        mt.update(tick, _line(), ON, ON)
+    assert mt.formation_tick == 5
+    assert mt.active_robot_seconds == pytest.approx(10 * 2 * 0.1)
+    assert mt.engaged_robots == 2
+
+
+def test_a_still_path_settles_after_settle_ticks():
+    mt = _metrics(settle_ticks=10)
+    for tick in range(40):
+        mt.update(tick, _line(), ON, ON)
+    assert mt.formation_tick == 0 and mt.settled_tick == 4 + 10 + 1
+
+
+def test_a_jostled_path_settles_at_the_limit():
+    mt = _metrics(settle_ticks=10, settle_limit=100)
+    rng = np.random.default_rng(1)
+    for tick in range(300):
+        mt.update(tick, _line(rng.uniform(0.0, 0.2)), ON, ON)  # its length moves by centimetres
+        if mt.settled:
+            break
+    assert mt.formation_tick == 0 and mt.settled_tick == 100
