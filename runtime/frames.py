@@ -68,9 +68,7 @@ def as_trace(trace: Trace | str | Path) -> Trace:
 def trace_from_writer(writer, meta: dict) -> Trace:
     """The :class:`Trace` a :class:`runtime.trace.TraceWriter` would save, without the file
     (``fsmlang simulate --replay`` draws straight from memory)."""
-    rows = writer.rows
-    arrays = {k: np.asarray(rows[k]) for k in ("position", "heading", "state", "led", "alive",
-                                                "fired", "tick")}
+    arrays = writer.arrays(len(meta.get("labels", ())))
     if not len(arrays["tick"]):
         raise TraceError("nothing was recorded")
     return Trace(**arrays, meta=meta)

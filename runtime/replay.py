@@ -96,11 +96,14 @@ def replay_data(trace: Trace | str | Path, max_frames: int = 3000) -> dict:
     led = np.clip(tr.led[idx], 0, 254).astype(np.uint8)
     led[~tr.alive[idx]] = DEAD_LED
     state = np.clip(tr.state[idx], 0, 255).astype(np.uint8)
-    fired = np.asarray(tr.fired)
     n_lab = max(1, len(labels))
     per_rec = np.zeros((n_rec, n_lab), dtype=np.int64)
-    rr, cc = np.nonzero((fired >= 0) & (fired < len(labels)))
-    np.add.at(per_rec, (rr, fired[rr, cc].astype(np.int64)), 1)
+    if tr.fired_count is not None:  # every firing, recorded tick or not
+        per_rec[:, :len(labels)] = tr.fired_count[:, :len(labels)]
+    else:  # an older trace: the firings of the recorded ticks
+        fired = np.asarray(tr.fired)
+        rr, cc = np.nonzero((fired >= 0) & (fired < len(labels)))
+        np.add.at(per_rec, (rr, fired[rr, cc].astype(np.int64)), 1)
     fired_cum = np.cumsum(per_rec, axis=0)[idx][:, : len(labels)]
 
     path, formation_tick = formed_path(tr)

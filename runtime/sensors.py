@@ -254,6 +254,10 @@ def nest_beacon(arena) -> tuple[float, float]:
 class Sensing:
     """All sensors of a swarm in one arena; :meth:`sense` fills a :class:`Percepts`."""
 
+    # Pick the camera's blobs out of the messages where they hold them (the same blobs as
+    # pairing robots for the camera separately, faster; a test compares the two).
+    blobs_from_messages = True
+
     def __init__(self, arena, config: WorldConfig, seed: int):
         self.arena = arena
         self.config = config
@@ -290,8 +294,8 @@ class Sensing:
         # Without drops or range noise, the camera sees a subset of the messages (its range is
         # the shorter): its blobs are then picked from them (see camera_from_messages), and the
         # pairs need no camera bits.
-        blobs_from_messages = (cfg.rab_drop == 0.0 and cfg.rab_noise == 0.0
-                               and cfg.camera_range <= cfg.rab_range)
+        blobs_from_messages = (self.blobs_from_messages and cfg.rab_drop == 0.0
+                               and cfg.rab_noise == 0.0 and cfg.camera_range <= cfg.rab_range)
         d, ang, flags = kernels.classify_pairs(
             pos, pairs, alive, lit, float(cfg.rab_range),
             -1.0 if blobs_from_messages else float(cfg.camera_range), touch)

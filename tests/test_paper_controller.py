@@ -67,3 +67,34 @@ def test_a_seeded_run_forms_a_path_in_an_open_arena(behavior):
     s = result.summary()
     assert s["formed"], s
     assert s["path_length_m"] < 1.25 * 5.0  # the open1 geodesic is 5.0 m
+
+
+# An obstacle arena small enough that a seeded run forms its path quickly whatever the machine:
+# a box between nest and goal (6 m x 3 m, 50 robots: the paper's density). In the eight 8 m x 4 m
+# arenas with obstacles paths form in only some trials, and runs are chaotic (numpy's SIMD paths
+# differ between CPUs), so none of their seeds makes a test that holds on every machine. Both
+# controllers formed a path here with each of seeds 1-4 (the 12,000-tick cap below).
+BOX = {
+    "name": "box", "description": "a box between nest and goal", "size": [6.0, 3.0],
+    "goal": [5.0, 1.5], "nest": {"rect": [0.2, 0.3, 1.4, 2.7]},
+    "light": {"position": [0.8, 1.5], "intensity": 3.0},
+    "obstacle": [{"rect": [2.7, 0.9, 3.3, 2.1]}],
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("behavior", [SUBGOAL, TA])
+def test_a_seeded_run_forms_a_path_around_an_obstacle(behavior):
+    import shapely
+
+    from runtime.arena import arena_from_dict
+    from runtime.paths import geodesic_path
+
+    arena = arena_from_dict(BOX)
+    result = simulate(load(behavior).graph, arena, 50, seed=1, max_ticks=12000)
+    s = result.summary()
+    assert s["formed"], s
+    assert s["path_length_m"] < 1.25 * geodesic_path(arena).length
+    # The chain goes round the box: every link is clear of it.
+    links = shapely.linestrings([s["path"][k:k + 2] for k in range(len(s["path"]) - 1)])
+    assert not shapely.intersects(links, arena.obstacle_union()).any()

@@ -383,3 +383,26 @@ def test_threaded_and_serial_kernels_agree():
     sa = SENSOR_ANGLES
     assert np.array_equal(kernels.light_kernel.serial(pos, hd, 1.0, 2.0, 3.0, False, sa),
                           kernels.light_kernel.threaded(pos, hd, 1.0, 2.0, 3.0, False, sa))
+
+
+def test_blobs_from_the_messages_are_the_camera_pairs_blobs(monkeypatch):
+    from runtime.arena import load_arena
+    from runtime.sensors import Sensing
+
+    a = load_arena("complex1")
+    rng = np.random.default_rng(4)
+    n = 150
+    pos = np.column_stack([rng.uniform(0, a.width, n), rng.uniform(0, a.height, n)])
+    pos[:50] = pos[:50] * 0.3 + 1.0  # a crowd: many blobs per robot
+    hd = rng.uniform(-math.pi, math.pi, n)
+    alive = rng.random(n) > 0.1
+    leds = rng.integers(0, 8, n).astype(np.int16)  # some unlit
+    payload = rng.integers(0, 256, (n, 10)).astype(np.uint8)
+    fields = ("blob_start", "blob_colour", "blob_distance", "blob_angle")
+    got = Sensing(a, WorldConfig(), 5).sense(pos, hd, alive, leds, payload, 0)
+    monkeypatch.setattr(Sensing, "blobs_from_messages", False)
+    want = Sensing(a, WorldConfig(), 5).sense(pos, hd, alive, leds, payload, 0)
+    assert len(got.blob_colour) > 3 * n
+    for f in fields:
+        x, y = getattr(got, f), getattr(want, f)
+        assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), f

@@ -1,5 +1,6 @@
 """`fsmlang simulate`: determinism across runs and processes, summaries, bad input."""
 
+import base64
 import json
 import subprocess
 import sys
@@ -102,3 +103,24 @@ def test_failed_robots_stop_and_go_dark():
 def test_bad_bench_sizes_are_exit_2(value, capsys):
     assert main(["bench", "--robots", value]) == 2
     assert "--robots" in capsys.readouterr().err
+
+
+def test_a_sparse_trace_still_counts_every_firing(tmp_path):
+    from runtime.commands import trace_meta
+    from runtime.replay import replay_data
+    from runtime.world import WorldConfig
+
+    graph, arena = load(BEHAVIOR).graph, load_arena("open1")
+    trace = TraceWriter(every=5)
+    result = simulate(graph, arena, 30, 3, max_ticks=201, trace=trace, stop_when_formed=False)
+    path = tmp_path / "sparse.npz"
+    trace.save(path, trace_meta(result, graph, arena, WorldConfig()))
+    tr = load_trace(path)
+    assert len(tr.tick) == 41 and tr.tick[-1] == 200
+    # the records' own `fired` see only one tick in five; the counts see them all
+    assert tr.fired_count.sum() == result.transition_counts.sum() > (tr.fired >= 0).sum()
+    assert tr.fired_count.sum(axis=0).tolist() == result.transition_counts.tolist()
+    # ... and so do the replay's "transitions fired so far"
+    d = replay_data(tr)
+    cum = np.frombuffer(base64.b64decode(d["fired_cum"]), "<i4").reshape(d["frames"], -1)
+    assert cum[-1].tolist() == result.transition_counts.tolist()
