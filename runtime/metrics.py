@@ -10,10 +10,12 @@
 * **settled**: after formation the path keeps improving (the heuristic optimisations move its
   robots); it is settled once its length has stayed within ``settle_tolerance`` (1 cm) for
   ``settle_ticks`` ticks (10 s), or at the latest ``settle_limit`` ticks (300 s) after the
-  formation tick: robots jostled by others can keep a formed path's length moving by more than
-  a centimetre for ever, and such a run would otherwise go on to the time cap. A run stops when
-  the path is settled; the reported path and path length are the last ones found (the settled
-  path, or the path at the time cap).
+  formation tick, whether or not the path exists then: robots jostled by others can keep a
+  formed path's length moving by more than a centimetre for ever, and a path can break for good
+  after formation (a robot moved out of its neighbours' sight); such runs would otherwise go on
+  to the time cap. A run stops when the path is settled; the reported path and path length are
+  the last ones found (the settled path, or the path at the time cap), and **intact** says
+  whether the path existed at the last tick.
 * **active robot-seconds**: the sum over ticks of the alive robots in states not marked ``idle``,
   times the tick length. **engaged robots**: robots that were ever in a ``path`` state.
 """
@@ -78,6 +80,7 @@ class Metrics:
     formation_length: float | None = None
     recent: list = field(default_factory=list)  # path lengths of the last settle_ticks ticks
     settled_tick: int | None = None
+    intact: bool = False  # the path existed at the last update
 
     def __post_init__(self):
         self.ever_path = np.zeros(self.n, dtype=bool)
@@ -89,25 +92,27 @@ class Metrics:
             found = None
         else:
             found = chain(positions[on_path], self.nest, self.goal, self.link_range, self.obstacles)
+        self.intact = found is not None
         if found is None:
             if self.formation_tick is None:
                 self.streak_start = None
             self.recent.clear()
-            return
-        self.path_length, self.path = found
-        if self.streak_start is None:
-            self.streak_start = tick
-        if self.formation_tick is None:
-            if tick - self.streak_start + 1 >= self.hold_ticks:
-                self.formation_tick = self.streak_start
-                self.formation_length = self.path_length
-            return
-        self.recent.append(self.path_length)
-        if len(self.recent) > self.settle_ticks:
-            self.recent.pop(0)
-            if max(self.recent) - min(self.recent) <= self.settle_tolerance and self.settled_tick is None:
-                self.settled_tick = tick
-        if self.settled_tick is None and tick - self.formation_tick >= self.settle_limit:
+        else:
+            self.path_length, self.path = found
+            if self.streak_start is None:
+                self.streak_start = tick
+            if self.formation_tick is None:
+                if tick - self.streak_start + 1 >= self.hold_ticks:
+                    self.formation_tick = self.streak_start
+                    self.formation_length = self.path_length
+                return
+            self.recent.append(self.path_length)
+            if len(self.recent) > self.settle_ticks:
+                self.recent.pop(0)
+                if max(self.recent) - min(self.recent) <= self.settle_tolerance and self.settled_tick is None:
+                    self.settled_tick = tick
+        if (self.formation_tick is not None and self.settled_tick is None
+                and tick - self.formation_tick >= self.settle_limit):
             self.settled_tick = tick
 
     @property

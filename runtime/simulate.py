@@ -53,6 +53,7 @@ class Result:
             "path_length_m": round(mt.path_length, 4) if mt.formed else None,
             "formation_path_length_m": round(mt.formation_length, 4) if mt.formed else None,
             "settled_tick": mt.settled_tick,
+            "path_intact": mt.intact,
             "path": [list(p) for p in mt.path] if mt.formed else [],
             "active_robot_seconds": round(mt.active_robot_seconds, 3),
             "engaged_robots": mt.engaged_robots,

@@ -60,3 +60,17 @@ def test_a_jostled_path_settles_at_the_limit():
         if mt.settled:
             break
     assert mt.formation_tick == 0 and mt.settled_tick == 100
+
+
+def test_a_path_broken_after_formation_still_stops_at_the_limit():
+    mt = _metrics(settle_ticks=10, settle_limit=100)
+    for tick in range(5):
+        mt.update(tick, _line(), ON, ON)
+    assert mt.formed and mt.intact
+    broken = np.array([True, False, False, False])  # the second link is gone for good
+    for tick in range(5, 300):
+        mt.update(tick, _line(), broken, ON)
+        if mt.settled:
+            break
+    assert mt.settled_tick == 100 and not mt.intact
+    assert mt.path_length == pytest.approx(2.7)  # the last path found is the one reported
