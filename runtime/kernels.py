@@ -5,8 +5,8 @@
   (Amanatides & Woo's traversal) and tests only the edges listed there: line of sight.
 * :func:`proximity_edges` / :func:`proximity_robots`: the foot-bot's 24 proximity rays against
   the edges near each robot and against neighbouring robot discs.
-* :func:`classify_pairs` / :func:`occlude_pairs`: distances and flag bits for the k-d tree's
-  neighbour pairs; :func:`pair_csr` turns them into receiver-major arrays sorted by range within
+* :func:`neighbour_pairs`: the robots' neighbour pairs from a cell list;
+  :func:`classify_pairs` / :func:`occlude_pairs`: their distances and flag bits; :func:`pair_csr` turns them into receiver-major arrays sorted by range within
   each receiver (camera blobs and range-and-bearing messages), bearings included;
   :func:`camera_from_messages` picks the camera's blobs out of the messages when those hold them.
 * :func:`light_kernel`, :func:`proximity_readings`: the light and proximity sensor models.
@@ -325,6 +325,73 @@ def proximity_robots(pos, heading, pairs, flags, radius, reach, out):
 
 # --------------------------------------------------------------------------- pair classification
 
+@numba.njit(cache=True)
+def neighbour_pairs(pos, radius):
+    """Every unordered pair ``(i, j)``, ``i < j``, of points at most ``radius`` apart (squared
+    distances compared), as an ``(P, 2)`` int64 array in no particular order.
+
+    A cell list: the points are bucketed into square cells of side at least ``radius`` (larger
+    when the points spread far, so there are at most about 4 cells per point) and each cell is
+    checked against itself and the four cells after it in a half stencil. The consumers of the
+    pairs (classification, occlusion, proximity, the message lists, which sort) do not depend
+    on the order."""
+    n = pos.shape[0]
+    if n < 2 or not radius > 0.0:
+        return np.zeros((0, 2), dtype=np.int64)
+    x0, y0, x1, y1 = pos[0, 0], pos[0, 1], pos[0, 0], pos[0, 1]
+    for i in range(1, n):
+        x0, x1 = min(x0, pos[i, 0]), max(x1, pos[i, 0])
+        y0, y1 = min(y0, pos[i, 1]), max(y1, pos[i, 1])
+    cell = radius
+    while (int((x1 - x0) / cell) + 1) * (int((y1 - y0) / cell) + 1) > 4 * n + 16:
+        cell *= 2.0
+    nx, ny = int((x1 - x0) / cell) + 1, int((y1 - y0) / cell) + 1
+    of = np.empty(n, dtype=np.int64)
+    start = np.zeros(nx * ny + 1, dtype=np.int64)
+    for i in range(n):
+        c = min(int((pos[i, 1] - y0) / cell), ny - 1) * nx + min(int((pos[i, 0] - x0) / cell), nx - 1)
+        of[i] = c
+        start[c + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    members = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        members[fill[of[i]]] = i
+        fill[of[i]] += 1
+    px, py = pos[members, 0].copy(), pos[members, 1].copy()  # coordinates in cell order
+    r2 = radius * radius
+    out = np.empty((64 * n, 2), dtype=np.int64)  # grown below when a dense swarm needs more
+    m = 0
+    for cy in range(ny):
+        for cx in range(nx):
+            a0, a1 = start[cy * nx + cx], start[cy * nx + cx + 1]
+            for s in range(5):  # this cell, then right, and the three above
+                if s == 0:
+                    ox, oy = 0, 0
+                elif s == 1:
+                    ox, oy = 1, 0
+                else:
+                    ox, oy = s - 3, 1
+                qx, qy = cx + ox, cy + oy
+                if qx < 0 or qx >= nx or qy >= ny:
+                    continue
+                b0, b1 = start[qy * nx + qx], start[qy * nx + qx + 1]
+                for pa in range(a0, a1):
+                    i, xi, yi = members[pa], px[pa], py[pa]
+                    if m + b1 - b0 > out.shape[0]:
+                        grown = np.empty((2 * out.shape[0] + b1 - b0, 2), dtype=np.int64)
+                        grown[:m] = out[:m]
+                        out = grown
+                    for pb in range(pa + 1 if s == 0 else b0, b1):
+                        # written always, kept when close: no branch to mispredict
+                        j = members[pb]
+                        dx, dy = px[pb] - xi, py[pb] - yi
+                        out[m, 0], out[m, 1] = min(i, j), max(i, j)
+                        m += dx * dx + dy * dy <= r2
+    return out[:m]
+
+
 RAB_BIT = np.uint8(1)  # both alive, within range-and-bearing range
 SEES_IJ = np.uint8(2)  # robot i's camera sees robot j (j lit, within camera range)
 SEES_JI = np.uint8(4)  # robot j's camera sees robot i
@@ -437,7 +504,7 @@ def pair_csr(pairs, dist, ang, flags, bit_ij, bit_ji, drop, noise, x_recv, x_sen
     With ``ang`` empty no bearings are made (the returned bearing array is empty).
 
     A counting sort by (receiver, range bucket) -- ``n_buckets`` buckets of ``limit /
-    n_buckets`` -- places the entries in pair order (the k-d tree's, which keeps the writes
+    n_buckets`` -- places the entries in pair order (the cell list's, which keeps the writes
     local), leaving an insertion sort little to do. Returns ``start (n+1)``, ``receiver``,
     ``sender`` (int32), ``range`` and ``bearing`` (receiver's frame, (-pi, pi])."""
     p_total = pairs.shape[0]

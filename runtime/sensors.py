@@ -57,7 +57,6 @@ from time import perf_counter
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from fsmlang import palette
 from runtime import kernels, rng
@@ -282,14 +281,10 @@ class Sensing:
         reach = FOOTBOT_RADIUS + cfg.proximity_range
         touch = FOOTBOT_RADIUS + reach
 
-        # -- neighbour pairs from a k-d tree ---------------------------------------------
+        # -- neighbour pairs from a cell list ----------------------------------------------
         t0 = perf_counter()
         r_pair = max(cfg.rab_range, cfg.camera_range, touch)
-        if n > 1:
-            pairs = np.ascontiguousarray(
-                cKDTree(pos).query_pairs(r_pair, output_type="ndarray"), dtype=np.int64)
-        else:
-            pairs = np.zeros((0, 2), dtype=np.int64)
+        pairs = kernels.neighbour_pairs(pos, float(r_pair))
         lit = leds != palette.OFF
         # Without drops or range noise, the camera sees a subset of the messages (its range is
         # the shorter): its blobs are then picked from them (see camera_from_messages), and the

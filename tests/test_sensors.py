@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from fsmlang import palette
+from runtime import kernels
 from runtime.arena import Arena
 from runtime.sensors import FOOTBOT_RADIUS as R
 from runtime.sensors import SENSOR_ANGLES, light_readings, proximity_distance, proximity_reading
@@ -358,7 +359,7 @@ def test_light_kernel_matches_reference():
 def test_threaded_and_serial_kernels_agree():
     from scipy.spatial import cKDTree
 
-    from runtime import kernels
+
 
     rng = np.random.default_rng(2)
     n = 400
@@ -406,3 +407,26 @@ def test_blobs_from_the_messages_are_the_camera_pairs_blobs(monkeypatch):
     for f in fields:
         x, y = getattr(got, f), getattr(want, f)
         assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), f
+
+
+@pytest.mark.parametrize("case", ["swarm", "clustered", "spread", "coincident", "pair", "one"])
+def test_neighbour_pairs_are_every_pair_within_the_radius(case):
+    """The cell list finds exactly the pairs a brute-force check finds, each once, lower index
+    first -- in a uniform swarm, a dense cluster (its output buffer must grow), points spread
+    far apart (its cells must grow), coincident points, and the smallest swarms."""
+    rng_ = np.random.default_rng(5)
+    pos = {
+        "swarm": rng_.uniform([0, 0], [8, 4], (300, 2)),
+        "clustered": rng_.normal(0.0, 0.3, (400, 2)),
+        "spread": np.vstack([rng_.uniform(0, 1, (50, 2)), rng_.uniform(1e4, 1e4 + 1, (50, 2))]),
+        "coincident": np.zeros((6, 2)),
+        "pair": np.array([[0.0, 0.0], [1.0, 0.0]]),
+        "one": np.zeros((1, 2)),
+    }[case].astype(np.float64)
+    got = kernels.neighbour_pairs(np.ascontiguousarray(pos), 1.0)
+    diff = pos[:, None, :] - pos[None, :, :]
+    close = np.triu((diff ** 2).sum(-1) <= 1.0, k=1)
+    want = set(zip(*np.nonzero(close), strict=True))
+    assert got.dtype == np.int64 and got.shape[1] == 2
+    assert (got[:, 0] < got[:, 1]).all()
+    assert len(got) == len(want) and set(map(tuple, got.tolist())) == want
