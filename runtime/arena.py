@@ -361,7 +361,7 @@ class Arena(BaseModel):
             if pts is None:
                 raise ArenaError(self.source_path, "start",
                                  f"cannot place {n} robots of radius {radius:g} m in the start "
-                                 f"area (room for about {room})", "enlarge the start area")
+                                 f"area (room for about {room})", "use fewer robots or enlarge the start area")
         return pts
 
 

@@ -66,7 +66,7 @@ def _progress(total: int, desc: str, enabled: bool):
 
 
 def cmd_simulate(args) -> int:
-    from runtime.arena import DEFAULT_ARENA
+    from runtime.arena import DEFAULT_ARENA, ArenaError
     from runtime.simulate import failure_schedule, simulate
     from runtime.trace import TraceWriter
     from runtime.world import WorldConfig
@@ -93,6 +93,8 @@ def cmd_simulate(args) -> int:
     try:
         result = simulate(graph, arena, args.robots, args.seed, args.max_ticks, params, config,
                           trace=trace, progress=advance, failures=failures)
+    except ArenaError as err:  # the swarm does not fit the arena's start area
+        raise CommandError(f"--robots {args.robots}: {err}") from None
     finally:
         bar.close()
     summary = result.summary()

@@ -76,6 +76,7 @@ def test_json_summary_has_the_documented_keys(capsys):
     (["--set", "subgoal_gap=sixty"], "subgoal_gap"),
     (["--arena", "nowhere"], "no such arena"),
     (["--robots", "0"], "at least 1"),
+    (["--robots", "1000"], "cannot place 1000 robots"),
 ])
 def test_bad_simulate_input_is_exit_2_with_a_clear_message(argv, words, capsys):
     rc = main(["simulate", BEHAVIOR, "--max-ticks", "5", "--quiet", *argv])
