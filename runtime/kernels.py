@@ -6,8 +6,9 @@
 * :func:`proximity_edges` / :func:`proximity_robots`: the foot-bot's 24 proximity rays against
   the edges near each robot and against neighbouring robot discs.
 * :func:`neighbour_pairs`: the robots' neighbour pairs from a cell list;
-  :func:`classify_pairs` / :func:`occlude_pairs`: their distances and flag bits; :func:`pair_csr` turns them into receiver-major arrays sorted by range within
-  each receiver (camera blobs and range-and-bearing messages), bearings included;
+  :func:`classify_pairs` / :func:`occlude_pairs`: their distances and flag bits;
+  :func:`pair_csr` turns them into receiver-major arrays sorted by range within each receiver
+  (camera blobs and range-and-bearing messages), bearings included;
   :func:`camera_from_messages` picks the camera's blobs out of the messages when those hold them.
 * :func:`light_kernel`, :func:`proximity_readings`: the light and proximity sensor models.
 * ``seg_*``: reductions over those receiver segments, for the primitives.
@@ -325,6 +326,11 @@ def proximity_robots(pos, heading, pairs, flags, radius, reach, out):
 
 # --------------------------------------------------------------------------- pair classification
 
+# A cell's half stencil: itself, the cell to its right and the three above (each pair of
+# neighbouring cells is visited once).
+_HALF_STENCIL = np.array([[0, 0], [1, 0], [-1, 1], [0, 1], [1, 1]], dtype=np.int64)
+
+
 @numba.njit(cache=True)
 def neighbour_pairs(pos, radius):
     """Every unordered pair ``(i, j)``, ``i < j``, of points at most ``radius`` apart (squared
@@ -366,14 +372,8 @@ def neighbour_pairs(pos, radius):
     for cy in range(ny):
         for cx in range(nx):
             a0, a1 = start[cy * nx + cx], start[cy * nx + cx + 1]
-            for s in range(5):  # this cell, then right, and the three above
-                if s == 0:
-                    ox, oy = 0, 0
-                elif s == 1:
-                    ox, oy = 1, 0
-                else:
-                    ox, oy = s - 3, 1
-                qx, qy = cx + ox, cy + oy
+            for s in range(_HALF_STENCIL.shape[0]):
+                qx, qy = cx + _HALF_STENCIL[s, 0], cy + _HALF_STENCIL[s, 1]
                 if qx < 0 or qx >= nx or qy >= ny:
                     continue
                 b0, b1 = start[qy * nx + qx], start[qy * nx + qx + 1]

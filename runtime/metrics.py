@@ -93,26 +93,36 @@ class Metrics:
         else:
             found = chain(positions[on_path], self.nest, self.goal, self.link_range, self.obstacles)
         self.intact = found is not None
-        if found is None:
-            if self.formation_tick is None:
-                self.streak_start = None
-            self.recent.clear()
-        else:
+        if self.intact:
             self.path_length, self.path = found
-            if self.streak_start is None:
-                self.streak_start = tick
-            if self.formation_tick is None:
-                if tick - self.streak_start + 1 >= self.hold_ticks:
-                    self.formation_tick = self.streak_start
-                    self.formation_length = self.path_length
-                return
+        if self.formation_tick is None:
+            self._track_formation(tick)
+        elif self.settled_tick is None:
+            self._track_settling(tick)
+
+    def _track_formation(self, tick: int) -> None:
+        """A streak of ``hold_ticks`` ticks with the path forms it."""
+        if not self.intact:
+            self.streak_start = None
+            return
+        if self.streak_start is None:
+            self.streak_start = tick
+        if tick - self.streak_start + 1 >= self.hold_ticks:
+            self.formation_tick = self.streak_start
+            self.formation_length = self.path_length
+
+    def _track_settling(self, tick: int) -> None:
+        """Settled when the length has stayed still, or at the limit whatever the path does."""
+        if self.intact:
             self.recent.append(self.path_length)
             if len(self.recent) > self.settle_ticks:
                 self.recent.pop(0)
-                if max(self.recent) - min(self.recent) <= self.settle_tolerance and self.settled_tick is None:
+                if max(self.recent) - min(self.recent) <= self.settle_tolerance:
                     self.settled_tick = tick
-        if (self.formation_tick is not None and self.settled_tick is None
-                and tick - self.formation_tick >= self.settle_limit):
+                    return
+        else:
+            self.recent.clear()
+        if tick - self.formation_tick >= self.settle_limit:
             self.settled_tick = tick
 
     @property

@@ -357,15 +357,11 @@ def test_light_kernel_matches_reference():
 
 
 def test_threaded_and_serial_kernels_agree():
-    from scipy.spatial import cKDTree
-
-
-
     rng = np.random.default_rng(2)
     n = 400
     pos = rng.uniform(0, 8, (n, 2))
     hd = rng.uniform(-math.pi, math.pi, n)
-    pairs = np.ascontiguousarray(cKDTree(pos).query_pairs(3.0, output_type="ndarray"))
+    pairs = kernels.neighbour_pairs(pos, 3.0)
     alive, lit = np.ones(n, bool), rng.random(n) < 0.5
     args = (pos, pairs, alive, lit, 3.0, 1.0, 0.27)
     a, b = kernels.classify_pairs.serial(*args), kernels.classify_pairs.threaded(*args)
