@@ -113,6 +113,14 @@ PRIMITIVES: dict[str, Primitive] = {
            "Toward the nearest blob of `target`; zero when none is seen."),
         _p("keep", "motion", [("target", "target"), ("distance", "length")], "vector",
            "Toward the nearest blob of `target` when farther than `distance`, away when closer; zero at it."),
+        _p("approach_sender", "motion", [("where", "pred")], "vector",
+           "Toward the nearest sender (range-and-bearing) whose message satisfies the predicate; "
+           "zero when none is heard."),
+        _p("keep_sender", "motion", [("where", "pred"), ("distance", "length")], "vector",
+           "Toward the nearest sender whose message satisfies the predicate when farther than "
+           "`distance`, away from it when closer; zero at it or when none is heard (`keep` by "
+           "range-and-bearing: it follows one robot, named in its message, not the nearest blob "
+           "of a colour)."),
         _p("repel", "motion", [("target", "target"), WITHIN], "vector",
            "Away from every blob of `target` closer than the distance (sum of unit vectors)."),
         _p("align", "motion", [("a", "target"), ("b", "target")], "vector",

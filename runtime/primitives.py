@@ -453,18 +453,44 @@ def wander(ctx: Context, spread, stream: int = 0) -> np.ndarray:
 
 @_impl("approach")
 def approach(ctx: Context, target) -> np.ndarray:
-    found, xy = _nearest_point(ctx, target)
-    return _normalised(xy)
+    return _normalised(_nearest_point(ctx, target)[1])
 
 
-@_impl("keep")
-def keep(ctx: Context, target, distance) -> np.ndarray:
-    found, xy = _nearest_point(ctx, target)
+def _keep(ctx: Context, found: np.ndarray, xy: np.ndarray, distance) -> np.ndarray:
+    """Toward ``xy`` (robot frame) when farther than ``distance``, away when closer."""
     d = np.hypot(xy[:, 0], xy[:, 1])
     want = np.asarray(distance, dtype=np.float64)
     sign = np.where(d > want + ctx.arrival, 1.0, np.where(d < want - ctx.arrival, -1.0, 0.0))
     sign = np.where(found, sign, 0.0)
     return _normalised(xy) * sign[:, None]
+
+
+@_impl("keep")
+def keep(ctx: Context, target, distance) -> np.ndarray:
+    return _keep(ctx, *_nearest_point(ctx, target), distance)
+
+
+def _nearest_sender(ctx: Context, where) -> tuple[np.ndarray, np.ndarray]:
+    """(heard (N,), robot-frame position (N, 2)) of each robot's nearest sender whose message
+    satisfies ``where`` (messages are ordered by range within each receiver)."""
+    p = ctx.percepts
+    k = kernels.seg_first(p.msg_start, _msg_mask(ctx, where))
+    heard = k >= 0
+    xy = np.zeros((ctx.n, 2))
+    if heard.any():
+        kk = k[heard]
+        xy[heard] = p.msg_range[kk, None] * _unit(p.msg_bearing[kk])
+    return heard, xy
+
+
+@_impl("approach_sender")
+def approach_sender(ctx: Context, where) -> np.ndarray:
+    return _normalised(_nearest_sender(ctx, where)[1])
+
+
+@_impl("keep_sender")
+def keep_sender(ctx: Context, where, distance) -> np.ndarray:
+    return _keep(ctx, *_nearest_sender(ctx, where), distance)
 
 
 @_impl("repel")

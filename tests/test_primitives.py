@@ -279,6 +279,27 @@ def test_received_queries():
     assert list(call("received.distance", ctx, where=np.ones(3, bool))) == [1.0, 1.0, np.inf]
 
 
+def test_motions_toward_a_sender():
+    ctx, p = message_ctx()
+    flag2 = p.msg_data[:, 2] == 1
+    everyone = np.ones(3, bool)
+    # robot 0: nearest sender robot 1 at bearing -0.5; with flag2 robot 2 at bearing 0.5
+    v = call("approach_sender", ctx, where=everyone)
+    assert v[0] == pytest.approx([math.cos(-0.5), math.sin(-0.5)])
+    assert v[1] == pytest.approx([math.cos(2.0), math.sin(2.0)])
+    assert v[2] == pytest.approx([0.0, 0.0])  # hears nobody
+    assert call("approach_sender", ctx, where=flag2)[0] == pytest.approx([math.cos(0.5), math.sin(0.5)])
+    # keep 1.5 m: robot 0 is 1.0 m from robot 1 (too close: away), robot 1 too (away from 0);
+    # keep 1.5 m from the flag2 sender (robot 2, 2.0 m away): toward it
+    v = call("keep_sender", ctx, where=everyone, distance=1.5)
+    assert v[0] == pytest.approx([-math.cos(-0.5), -math.sin(-0.5)])
+    assert v[1] == pytest.approx([-math.cos(2.0), -math.sin(2.0)])
+    assert v[2] == pytest.approx([0.0, 0.0])
+    assert call("keep_sender", ctx, where=flag2, distance=1.5)[0] == pytest.approx(
+        [math.cos(0.5), math.sin(0.5)])
+    assert call("keep_sender", ctx, where=everyone, distance=1.0)[0] == pytest.approx([0.0, 0.0])
+
+
 # --------------------------------------------------------------------------- rng
 
 
