@@ -13,6 +13,7 @@ works (the range-and-bearing model keys a draw by the ordered pair ``sender << 3
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
@@ -56,22 +57,44 @@ def _chain(h: int, x: int) -> int:
     return _mix_int(h ^ ((x + 0x9E3779B97F4A7C15) & _MASK))
 
 
-def bits(seed: int, stream: int, tick: int, keys, draw: int = 0) -> np.ndarray:
-    """64 random bits per key: ``uint64`` array shaped like ``keys``."""
-    # The prefix (seed, stream, tick, draw) is one number: Python ints, not 1-element arrays.
+def _prefix(seed: int, stream: int, tick: int, draw: int) -> int:
+    """The hash of (seed, stream, tick, draw) that every key of a draw is mixed with."""
     h = _mix_int(((seed & _MASK) + 0x9E3779B97F4A7C15) & _MASK)
     h = _chain(h, stream & _MASK)
     h = _chain(h, tick & _MASK)
     if draw:
         h = _chain(h, draw & _MASK)
+    return h
+
+
+def bits(seed: int, stream: int, tick: int, keys, draw: int = 0) -> np.ndarray:
+    """64 random bits per key: ``uint64`` array shaped like ``keys``."""
+    # The prefix (seed, stream, tick, draw) is one number: Python ints, not 1-element arrays.
+    h = _prefix(seed, stream, tick, draw)
     with np.errstate(over="ignore"):
         k = _u64(keys)
         return _mix(np.uint64(h) ^ (k * _GOLDEN + _GOLDEN))
 
 
+@numba.njit(cache=True)
+def _unit_draws(h, keys):
+    """:func:`bits`' top 53 bits as floats in [0, 1), key by key: the same integer operations
+    (uint64, wrapping) as the numpy form, without its temporaries."""
+    out = np.empty(keys.shape[0], dtype=np.float64)
+    for i in range(keys.shape[0]):
+        z = h ^ (keys[i] * _GOLDEN + _GOLDEN)
+        z = (z ^ (z >> _S30)) * _M1
+        z = (z ^ (z >> _S27)) * _M2
+        z = z ^ (z >> _S31)
+        out[i] = np.float64(z >> _S11) * _TO_UNIT
+    return out
+
+
 def uniform01(seed: int, stream: int, tick: int, robots, draw: int = 0) -> np.ndarray:
     """Uniform ``float64`` in [0, 1) for each key (the top 53 bits of :func:`bits`)."""
-    return (bits(seed, stream, tick, robots, draw) >> _S11).astype(np.float64) * _TO_UNIT
+    k = _u64(robots)
+    u = _unit_draws(np.uint64(_prefix(seed, stream, tick, draw)), np.ascontiguousarray(k).ravel())
+    return u.reshape(k.shape)
 
 
 def normal(seed: int, stream: int, tick: int, robots) -> np.ndarray:
