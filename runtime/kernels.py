@@ -514,14 +514,21 @@ def pair_csr(pairs, dist, ang, flags, bit_ij, bit_ji, drop, noise, x_recv, x_sen
     nb = n * n_buckets
     scale = n_buckets / limit
     cnt = np.zeros(nb + 1, dtype=np.int64)
+    # each directed entry's (receiver, bucket) slot, -1 for none: counted here, filled below
+    slot = np.empty(2 * p_total, dtype=np.int64)
     for k in range(p_total):
         f = flags[k]
+        q = -1
         if f & bit_ij and not (use_drop and drop[2 * k]):
-            cnt[_slot(pairs[k, 0], _range(dist[k], noise, 2 * k, use_noise), n_buckets,
-                      scale) + 1] += 1
+            q = _slot(pairs[k, 0], _range(dist[k], noise, 2 * k, use_noise), n_buckets, scale)
+            cnt[q + 1] += 1
+        slot[2 * k] = q
+        q = -1
         if f & bit_ji and not (use_drop and drop[2 * k + 1]):
-            cnt[_slot(pairs[k, 1], _range(dist[k], noise, 2 * k + 1, use_noise), n_buckets,
-                      scale) + 1] += 1
+            q = _slot(pairs[k, 1], _range(dist[k], noise, 2 * k + 1, use_noise), n_buckets,
+                      scale)
+            cnt[q + 1] += 1
+        slot[2 * k + 1] = q
     for k in range(x_recv.shape[0]):
         cnt[_slot(x_recv[k], x_dist[k], n_buckets, scale) + 1] += 1
     for q in range(nb):
@@ -535,19 +542,18 @@ def pair_csr(pairs, dist, ang, flags, bit_ij, bit_ji, drop, noise, x_recv, x_sen
     o_range = np.empty(m, dtype=np.float64)
     o_ang = np.empty(m if with_angles else 0, dtype=np.float64)
     for k in range(p_total):
-        f = flags[k]
-        if f & bit_ij and not (use_drop and drop[2 * k]):
+        q = slot[2 * k]
+        if q >= 0:
             rr = _range(dist[k], noise, 2 * k, use_noise)
-            q = _slot(pairs[k, 0], rr, n_buckets, scale)
             p = cnt[q]
             cnt[q] += 1
             o_send[p] = pairs[k, 1]
             o_range[p] = rr
             if with_angles:
                 o_ang[p] = ang[k]
-        if f & bit_ji and not (use_drop and drop[2 * k + 1]):
+        q = slot[2 * k + 1]
+        if q >= 0:
             rr = _range(dist[k], noise, 2 * k + 1, use_noise)
-            q = _slot(pairs[k, 1], rr, n_buckets, scale)
             p = cnt[q]
             cnt[q] += 1
             o_send[p] = pairs[k, 0]
@@ -706,8 +712,9 @@ def _find(rng_, snd, a, b, r, s):
 
 
 def buckets_for(entries: int, n: int) -> int:
-    """Range buckets per receiver for :func:`pair_csr`: about three entries per bucket."""
-    return int(min(64, max(1, entries // max(1, 3 * n))))
+    """Range buckets per receiver for :func:`pair_csr`: about one entry per bucket (at most 64),
+    which leaves the insertion sort hardly a move to make."""
+    return int(min(64, max(1, entries // max(1, n))))
 
 
 @_threaded(1, 2 * PARALLEL_MIN_PAIRS)
