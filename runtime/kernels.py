@@ -730,6 +730,16 @@ def gather_rows(table, rows):
     return out
 
 
+@numba.njit(cache=True)
+def gather_column(table, column, rows):
+    """``table[rows, column]`` for a 2-D table (numpy's fancy indexing casts int32 ``rows``
+    to intp first, which costs more than the gather at a few thousand rows)."""
+    out = np.empty(rows.shape[0], dtype=table.dtype)
+    for p in range(rows.shape[0]):
+        out[p] = table[rows[p], column]
+    return out
+
+
 # --------------------------------------------------------------------------- light, readings
 
 

@@ -102,8 +102,17 @@ def _per_robot(x, n: int, dtype=np.float64) -> np.ndarray:
     return a if a.shape == (n,) else np.broadcast_to(a, (n,))
 
 
+def _columns(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``(N, 2)`` float64 from two ``(N,)`` columns (``np.stack``'s values, at a fraction of its
+    cost on small arrays)."""
+    out = np.empty((len(x), 2))
+    out[:, 0] = x
+    out[:, 1] = y
+    return out
+
+
 def _unit(angle: np.ndarray) -> np.ndarray:
-    return np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+    return _columns(np.cos(angle), np.sin(angle))
 
 
 def _normalised(v: np.ndarray, min_length: float = 0.0) -> np.ndarray:
@@ -327,7 +336,7 @@ def received_distance(ctx: Context, where) -> np.ndarray:
 
 def _ray_sum(readings: np.ndarray) -> np.ndarray:
     """(N, 2): the sum of 24 readings (proximity or light) as vectors along their rays."""
-    return np.stack([readings @ _COS, readings @ _SIN], axis=-1)
+    return _columns(readings @ _COS, readings @ _SIN)
 
 
 def _proximity_sum(ctx: Context) -> np.ndarray:
@@ -337,7 +346,7 @@ def _proximity_sum(ctx: Context) -> np.ndarray:
 def _along(away: np.ndarray, side) -> np.ndarray:
     """``away`` (N, 2) turned 90 degrees to the left where ``side`` > 0, right where < 0."""
     s = np.sign(_per_robot(side, len(away)))
-    return np.stack([-s * away[:, 1], s * away[:, 0]], axis=-1)
+    return _columns(-s * away[:, 1], s * away[:, 0])
 
 
 @_impl("diffuse")
@@ -539,7 +548,7 @@ def to_robot_frame(ctx: Context, vectors_world) -> np.ndarray:
     """World-frame vectors ``(N, 2)`` (or one ``(2,)``) expressed in each robot's frame."""
     v = np.broadcast_to(np.asarray(vectors_world, dtype=np.float64), (ctx.n, 2))
     c, s = np.cos(ctx.percepts.heading), np.sin(ctx.percepts.heading)
-    return np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=-1)
+    return _columns(c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1])
 
 
 def pose_targets(ctx: Context, points_world, arrival: float | None = None) -> np.ndarray:

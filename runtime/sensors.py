@@ -170,7 +170,7 @@ class Percepts:
     def msg_byte(self, offset: int) -> np.ndarray:
         """(M,) uint8: byte ``offset`` of each message."""
         if self._msg_data is None:
-            return self.payloads[:, offset][self.msg_sender]
+            return kernels.gather_column(self.payloads, offset, self.msg_sender)
         return self._msg_data[:, offset]
 
     @cached_property

@@ -382,6 +382,16 @@ def test_threaded_and_serial_kernels_agree():
                           kernels.light_kernel.threaded(pos, hd, 1.0, 2.0, 3.0, False, sa))
 
 
+def test_gather_column_is_numpy_indexing():
+    rng = np.random.default_rng(6)
+    table = rng.integers(0, 256, (50, 10)).astype(np.uint8)
+    for m in (0, 1, 3000):
+        rows = rng.integers(0, 50, m).astype(np.int32)
+        for c in (0, 4, 9):
+            got = kernels.gather_column(table, c, rows)
+            assert got.dtype == np.uint8 and np.array_equal(got, table[:, c][rows])
+
+
 def test_blobs_from_the_messages_are_the_camera_pairs_blobs(monkeypatch):
     from runtime.arena import load_arena
     from runtime.sensors import Sensing
