@@ -196,6 +196,20 @@ class Program:
                     b = b[:, None]
                 return base(a, b)
 
+        if e.op in ("and", "or"):
+            # The right side is skipped where the left side decides every robot: it could not
+            # change the value, and evaluating it has no effect (the primitives a boolean can
+            # hold keep no state; random draws are keyed by tick and robot, not drawn in turn).
+            decisive = e.op == "or"
+
+            def logical(run, sel):
+                a = left(run, sel)
+                if isinstance(a, np.ndarray) and a.ndim == 1 and a.dtype == np.bool_ and (
+                        a.all() if decisive else not a.any()):
+                    return np.full(a.shape, decisive)
+                return op(a, right(run, sel))
+
+            return logical
         return lambda run, sel: op(left(run, sel), right(run, sel))
 
     def _call(self, e: m.Call, message: bool):

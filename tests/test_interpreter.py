@@ -216,3 +216,29 @@ def test_path_when_puts_robots_on_the_path_only_while_it_holds():
     # robot 0 is in A but not placed; robot 1 placed; robot 2 moved to B (unconditional)
     assert run.on_path(ALIVE).tolist() == [False, True, True]
     assert run.on_path(np.array([True, False, True])).tolist() == [False, False, True]
+
+
+def test_and_or_skip_the_right_side_only_where_the_left_decides_every_robot():
+    """`and` / `or` give numpy's logical values whether or not the right side is evaluated."""
+    prog = program("""
+        var a = false
+        var b = true
+        var c = false
+        var d = false
+        state A initial {
+          led black
+          on tick {
+            a = id >= 1 and id <= 1; b = id >= 5 and chance(0.5)
+            c = id < 5 or chance(0.5); d = id < 1 or id > 1
+          }
+        }
+        state B terminal { led red }
+        transition go: A -> B when id >= 7 or id >= 9
+    """)
+    run = start(prog, 3)
+    run.step(quiet(3), ALIVE)
+    assert run.vars["a"].tolist() == [False, True, False]
+    assert run.vars["b"].tolist() == [False, False, False]
+    assert run.vars["c"].tolist() == [True, True, True]
+    assert run.vars["d"].tolist() == [True, False, True]
+    assert [prog.state_names[s] for s in run.state] == ["A", "A", "A"]
