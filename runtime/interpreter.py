@@ -27,7 +27,7 @@ import numpy as np
 from fsmlang import catalogue, palette
 from fsmlang import model as m
 from fsmlang.printer import expr_text
-from runtime import primitives
+from runtime import kernels, primitives
 from runtime.steering import wheel_speeds
 
 
@@ -470,12 +470,8 @@ class Run:
         return on
 
     def _groups(self, alive: np.ndarray) -> list[np.ndarray]:
-        """The alive robots of each state, in index order (one sort instead of a scan per state)."""
-        robots = np.flatnonzero(alive)
-        states = self.state[robots]
-        order = np.argsort(states, kind="stable")
-        bounds = np.searchsorted(states[order], np.arange(len(self.program.states) + 1))
-        ordered = robots[order]
+        """The alive robots of each state, in index order (one counting sort, compiled)."""
+        ordered, bounds = kernels.group_by_state(self.state, alive, len(self.program.states))
         return [ordered[bounds[i]:bounds[i + 1]] for i in range(len(self.program.states))]
 
     def _fire(self, source: CompiledState, t_index: int, actions, idx: np.ndarray):

@@ -870,6 +870,29 @@ def seg_repel(start, mask, bearing):
     return out
 
 
+# --------------------------------------------------------------------------- interpreter
+
+
+@numba.njit(cache=True)
+def group_by_state(state, alive, n_states):
+    """The alive robots ordered by state, by robot index within a state (a stable counting
+    sort), and ``bounds`` ``(n_states + 1,)``: state ``s``'s robots are
+    ``ordered[bounds[s]:bounds[s + 1]]``."""
+    bounds = np.zeros(n_states + 1, dtype=np.int64)
+    for i in range(state.shape[0]):
+        if alive[i]:
+            bounds[state[i] + 1] += 1
+    for s in range(n_states):
+        bounds[s + 1] += bounds[s]
+    fill = bounds[:n_states].copy()
+    ordered = np.empty(bounds[n_states], dtype=np.int64)
+    for i in range(state.shape[0]):
+        if alive[i]:
+            ordered[fill[state[i]]] = i
+            fill[state[i]] += 1
+    return ordered, bounds
+
+
 # --------------------------------------------------------------------------- motion primitives
 
 

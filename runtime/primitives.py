@@ -96,6 +96,11 @@ def _full(ctx: Context, x, dtype=np.float64) -> np.ndarray:
     return a.copy() if a.shape == (ctx.n,) else np.full(ctx.n, a, dtype=dtype)
 
 
+def _scalar(x) -> bool:
+    """Whether ``x`` is one value for every robot (``np.ndim(x) == 0``, at less cost)."""
+    return not isinstance(x, np.ndarray) or x.ndim == 0
+
+
 def _per_robot(x, n: int, dtype=np.float64) -> np.ndarray:
     """``x`` as an ``(n,)`` array (a view where it is one already)."""
     a = np.asarray(x, dtype=dtype)
@@ -247,7 +252,7 @@ def _nearest_blob(ctx: Context, target: int) -> np.ndarray:
 
 @_impl("camera.sees")
 def camera_sees(ctx: Context, target, within=None) -> np.ndarray:
-    if np.ndim(target) == 0 and np.ndim(within) == 0:  # one target and range for every robot
+    if _scalar(target) and _scalar(within):  # one target and range for every robot
         p = ctx.percepts
         return kernels.seg_any_bits(p.blob_start, _per_percepts(ctx, "blob_bit", _blob_bit),
                                     int(target), p.blob_distance,
