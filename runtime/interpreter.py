@@ -204,9 +204,10 @@ class Program:
 
             def logical(run, sel):
                 a = left(run, sel)
-                if isinstance(a, np.ndarray) and a.ndim == 1 and a.dtype == np.bool_ and (
-                        a.all() if decisive else not a.any()):
-                    return np.full(a.shape, decisive)
+                if isinstance(a, np.ndarray) and a.ndim == 1 and a.dtype == np.bool_:
+                    held = np.count_nonzero(a)  # cheaper than any() / all() on small arrays
+                    if held == (a.size if decisive else 0):
+                        return (np.ones if decisive else np.zeros)(a.shape, dtype=bool)
                 return op(a, right(run, sel))
 
             return logical
@@ -289,9 +290,10 @@ class Program:
 
             def run_if(run, idx):
                 c = _holds(cond(run, idx), idx)
-                if then is not None and c.any():
+                held = np.count_nonzero(c)  # cheaper than any() / all() on small arrays
+                if then is not None and held:
                     then(run, idx[c])
-                if otherwise is not None and not c.all():
+                if otherwise is not None and held < c.size:
                     otherwise(run, idx[~c])
 
             return run_if
