@@ -466,6 +466,8 @@ def _sort_segment(rng_, snd, ang, a, b, with_angles):
     g = 0.0
     for q in range(a + 1, b):
         r, s = rng_[q], snd[q]
+        if not _before(r, s, rng_[q - 1], snd[q - 1]):
+            continue  # in place already (most entries, one per range bucket)
         if with_angles:
             g = ang[q]
         p = q
@@ -515,7 +517,7 @@ def pair_csr(pairs, dist, ang, flags, bit_ij, bit_ji, drop, noise, x_recv, x_sen
     scale = n_buckets / limit
     cnt = np.zeros(nb + 1, dtype=np.int64)
     # each directed entry's (receiver, bucket) slot, -1 for none: counted here, filled below
-    slot = np.empty(2 * p_total, dtype=np.int64)
+    slot = np.empty(2 * p_total, dtype=np.int32)
     for k in range(p_total):
         f = flags[k]
         q = -1
