@@ -485,6 +485,9 @@ def make_plan(spec: Spec, spec_path: Path | None, out: str | None = None,
 
     cache = arena_cache or {}
     arenas = [_arena_info(a, spec_path, cache, src) for a in spec.arenas]
+    for a in arenas:  # a swarm too large for an arena fails here, not in every one of its trials
+        for n in sorted(set(spec.robots)):
+            _check_room(a, n, src)
     failures = None
     if spec.failures is not None and spec.failures.fraction > 0:
         f = spec.failures
@@ -519,6 +522,19 @@ def make_plan(spec: Spec, spec_path: Path | None, out: str | None = None,
 @lru_cache(maxsize=16)
 def _graph_cached(path: str, mtime_ns: int):
     return behavior_sources(path)
+
+
+def _check_room(a: ArenaInfo, robots: int, src: str) -> None:
+    """Raise ExperimentError when ``robots`` robots do not fit the arena's start area."""
+    import numpy as np
+
+    from runtime.arena import ArenaError
+
+    try:
+        _arena_cached(a.ref).sample_start(robots, rng=np.random.default_rng(0))
+    except ArenaError as err:
+        raise ExperimentError(f"{src}: robots: {robots} robots do not fit arena `{a.id}`: "
+                              f"{err}") from None
 
 
 @lru_cache(maxsize=16)

@@ -111,6 +111,7 @@ def test_paper_spec_is_table_iii():
     ("[params.\"behaviors/subgoal.fsm\"]\nsubgoal_gap = \"3s\"", "subgoal_gap` is a length"),
     ("[params.\"*\"]\nnosuch = 1", 'params."*".nosuch'),
     ("robots = = 3", "TOML"),
+    ("robots = [1000]\narenas = [\"open1\"]", "robots: 1000 robots do not fit arena `open1`"),
 ])
 def test_bad_specs_name_the_file_and_field(tmp_path, capsys, monkeypatch, text, needle):
     monkeypatch.chdir(REPO)
