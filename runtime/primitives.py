@@ -283,16 +283,21 @@ def camera_bearing(ctx: Context, target) -> np.ndarray:
     return np.where(k >= 0, ctx.percepts.blob_angle[np.maximum(k, 0)], 0.0)
 
 
-def _nearest_point(ctx: Context, target) -> tuple[np.ndarray, np.ndarray]:
-    """(found (N,), robot-frame position (N, 2)) of each robot's nearest blob of ``target``."""
-    p = ctx.percepts
-    k = _nearest_blob(ctx, target)
+def _picked_points(ctx: Context, k: np.ndarray, distance: np.ndarray, angle: np.ndarray):
+    """(found (N,), robot-frame position (N, 2)): each robot's entry ``k`` (-1 for none) of the
+    percepts' ``distance`` / ``angle`` arrays as a point; (0, 0) where there is none."""
     found = k >= 0
     xy = np.zeros((ctx.n, 2))
     if found.any():
         kk = k[found]
-        xy[found] = p.blob_distance[kk, None] * _unit(p.blob_angle[kk])
+        xy[found] = distance[kk, None] * _unit(angle[kk])
     return found, xy
+
+
+def _nearest_point(ctx: Context, target) -> tuple[np.ndarray, np.ndarray]:
+    """(found (N,), robot-frame position (N, 2)) of each robot's nearest blob of ``target``."""
+    p = ctx.percepts
+    return _picked_points(ctx, _nearest_blob(ctx, target), p.blob_distance, p.blob_angle)
 
 
 # --------------------------------------------------------------------------- messages
@@ -489,12 +494,9 @@ def _nearest_sender(ctx: Context, where) -> tuple[np.ndarray, np.ndarray]:
     satisfies ``where`` (messages are ordered by range within each receiver)."""
     p = ctx.percepts
     k = kernels.seg_first(p.msg_start, _msg_mask(ctx, where))
-    heard = k >= 0
-    xy = np.zeros((ctx.n, 2))
-    if heard.any():
-        kk = k[heard]
-        xy[heard] = p.msg_range[kk, None] * _unit(p.msg_bearing[kk])
-    return heard, xy
+    if not (k >= 0).any():  # msg_bearing is made on first use: not for nothing
+        return k >= 0, np.zeros((ctx.n, 2))
+    return _picked_points(ctx, k, p.msg_range, p.msg_bearing)
 
 
 @_impl("approach_sender")
