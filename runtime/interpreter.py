@@ -473,7 +473,7 @@ class Run:
 
     def _groups(self, alive: np.ndarray) -> list[np.ndarray]:
         """The alive robots of each state, in index order (one counting sort, compiled)."""
-        ordered, bounds = kernels.group_by_state(self.state, alive, len(self.program.states))
+        ordered, bounds = kernels.group_by_key(self.state, alive, len(self.program.states))
         return [ordered[bounds[i]:bounds[i + 1]] for i in range(len(self.program.states))]
 
     def _fire(self, source: CompiledState, t_index: int, actions, idx: np.ndarray):

@@ -5,7 +5,8 @@
   (Amanatides & Woo's traversal) and tests only the edges listed there: line of sight.
 * :func:`proximity_edges` / :func:`proximity_robots`: the foot-bot's 24 proximity rays against
   the edges near each robot and against neighbouring robot discs.
-* :func:`neighbour_pairs`: the robots' neighbour pairs from a cell list;
+* :func:`neighbour_pairs`: the robots' neighbour pairs from a cell list (its points bucketed
+  by :func:`group_by_key`, the counting sort that also groups robots by state);
   :func:`classify_pairs` / :func:`occlude_pairs`: their distances and flag bits;
   :func:`pair_csr` turns them into receiver-major arrays sorted by range within each receiver
   (camera blobs and range-and-bearing messages), bearings included;
@@ -326,6 +327,27 @@ def proximity_robots(pos, heading, pairs, flags, radius, reach, out):
 
 # --------------------------------------------------------------------------- pair classification
 
+@numba.njit(cache=True)
+def group_by_key(key, keep, n_keys):
+    """The indices ``i`` with ``keep[i]``, ordered by ``key[i]`` (in ``0 .. n_keys - 1``) and by
+    index within a key (a stable counting sort), and ``bounds`` ``(n_keys + 1,)``: key ``k``'s
+    indices are ``ordered[bounds[k]:bounds[k + 1]]``. The interpreter groups robots by state
+    with it, the cell list points by cell."""
+    bounds = np.zeros(n_keys + 1, dtype=np.int64)
+    for i in range(key.shape[0]):
+        if keep[i]:
+            bounds[key[i] + 1] += 1
+    for k in range(n_keys):
+        bounds[k + 1] += bounds[k]
+    fill = bounds[:n_keys].copy()
+    ordered = np.empty(bounds[n_keys], dtype=np.int64)
+    for i in range(key.shape[0]):
+        if keep[i]:
+            ordered[fill[key[i]]] = i
+            fill[key[i]] += 1
+    return ordered, bounds
+
+
 # A cell's half stencil: itself, the cell to its right and the three above (each pair of
 # neighbouring cells is visited once).
 _HALF_STENCIL = np.array([[0, 0], [1, 0], [-1, 1], [0, 1], [1, 1]], dtype=np.int64)
@@ -353,18 +375,9 @@ def neighbour_pairs(pos, radius):
         cell *= 2.0
     nx, ny = int((x1 - x0) / cell) + 1, int((y1 - y0) / cell) + 1
     of = np.empty(n, dtype=np.int64)
-    start = np.zeros(nx * ny + 1, dtype=np.int64)
     for i in range(n):
-        c = min(int((pos[i, 1] - y0) / cell), ny - 1) * nx + min(int((pos[i, 0] - x0) / cell), nx - 1)
-        of[i] = c
-        start[c + 1] += 1
-    for c in range(nx * ny):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    members = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        members[fill[of[i]]] = i
-        fill[of[i]] += 1
+        of[i] = min(int((pos[i, 1] - y0) / cell), ny - 1) * nx + min(int((pos[i, 0] - x0) / cell), nx - 1)
+    members, start = group_by_key(of, np.ones(n, dtype=np.bool_), nx * ny)
     px, py = pos[members, 0].copy(), pos[members, 1].copy()  # coordinates in cell order
     r2 = radius * radius
     out = np.empty((64 * n, 2), dtype=np.int64)  # grown below when a dense swarm needs more
@@ -870,29 +883,6 @@ def seg_repel(start, mask, bearing):
                 out[i, 0] -= math.cos(bearing[p])
                 out[i, 1] -= math.sin(bearing[p])
     return out
-
-
-# --------------------------------------------------------------------------- interpreter
-
-
-@numba.njit(cache=True)
-def group_by_state(state, alive, n_states):
-    """The alive robots ordered by state, by robot index within a state (a stable counting
-    sort), and ``bounds`` ``(n_states + 1,)``: state ``s``'s robots are
-    ``ordered[bounds[s]:bounds[s + 1]]``."""
-    bounds = np.zeros(n_states + 1, dtype=np.int64)
-    for i in range(state.shape[0]):
-        if alive[i]:
-            bounds[state[i] + 1] += 1
-    for s in range(n_states):
-        bounds[s + 1] += bounds[s]
-    fill = bounds[:n_states].copy()
-    ordered = np.empty(bounds[n_states], dtype=np.int64)
-    for i in range(state.shape[0]):
-        if alive[i]:
-            ordered[fill[state[i]]] = i
-            fill[state[i]] += 1
-    return ordered, bounds
 
 
 # --------------------------------------------------------------------------- motion primitives

@@ -494,8 +494,8 @@ def _nearest_sender(ctx: Context, where) -> tuple[np.ndarray, np.ndarray]:
     satisfies ``where`` (messages are ordered by range within each receiver)."""
     p = ctx.percepts
     k = kernels.seg_first(p.msg_start, _msg_mask(ctx, where))
-    if not (k >= 0).any():  # msg_bearing is made on first use: not for nothing
-        return k >= 0, np.zeros((ctx.n, 2))
+    if not np.count_nonzero(k >= 0):  # msg_bearing is made on first use: not for nothing
+        return np.zeros(ctx.n, dtype=bool), np.zeros((ctx.n, 2))
     return _picked_points(ctx, k, p.msg_range, p.msg_bearing)
 
 

@@ -3,8 +3,8 @@
 Nothing here holds state, so a robot's draws do not depend on which other robots were evaluated,
 in which order, or in which process: the same ``(seed, stream, tick, robot)`` always gives the
 same bits. Keys are chained through splitmix64's finaliser (Steele, Lea & Flood, "Fast
-splittable pseudorandom number generators", OOPSLA 2014), on ``uint64`` numpy arrays with no
-per-robot Python.
+splittable pseudorandom number generators", OOPSLA 2014): the prefix (seed, stream, tick) on
+Python ints, the keys in one compiled loop.
 
 ``stream`` separates independent uses (each ``chance``/``uniform``/``wander`` call site, packet
 drops, range noise, start headings); ``key`` is usually a robot id, but any non-negative integer
@@ -39,15 +39,9 @@ def _u64(x) -> np.ndarray:
     return np.atleast_1d(a)
 
 
-def _mix(z: np.ndarray) -> np.ndarray:
-    """splitmix64's output function (bijective on uint64); wraps modulo 2**64 by design."""
-    z = (z ^ (z >> _S30)) * _M1
-    z = (z ^ (z >> _S27)) * _M2
-    return z ^ (z >> _S31)
-
-
 def _mix_int(z: int) -> int:
-    """:func:`_mix` on one Python int (exact: the same bits as the uint64 array version)."""
+    """splitmix64's output function (bijective on uint64) on one Python int: the same bits as
+    the compiled loop of :func:`_unit_draws` (which wraps modulo 2**64 by design)."""
     z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
     z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK
     return z ^ (z >> 31)
@@ -67,19 +61,10 @@ def _prefix(seed: int, stream: int, tick: int, draw: int) -> int:
     return h
 
 
-def bits(seed: int, stream: int, tick: int, keys, draw: int = 0) -> np.ndarray:
-    """64 random bits per key: ``uint64`` array shaped like ``keys``."""
-    # The prefix (seed, stream, tick, draw) is one number: Python ints, not 1-element arrays.
-    h = _prefix(seed, stream, tick, draw)
-    with np.errstate(over="ignore"):
-        k = _u64(keys)
-        return _mix(np.uint64(h) ^ (k * _GOLDEN + _GOLDEN))
-
-
 @numba.njit(cache=True)
 def _unit_draws(h, keys):
-    """:func:`bits`' top 53 bits as floats in [0, 1), key by key: the same integer operations
-    (uint64, wrapping) as the numpy form, without its temporaries."""
+    """Each key mixed with the prefix ``h`` (splitmix64's output function on uint64, wrapping),
+    its top 53 bits as a float in [0, 1)."""
     out = np.empty(keys.shape[0], dtype=np.float64)
     for i in range(keys.shape[0]):
         z = h ^ (keys[i] * _GOLDEN + _GOLDEN)
@@ -91,7 +76,7 @@ def _unit_draws(h, keys):
 
 
 def uniform01(seed: int, stream: int, tick: int, robots, draw: int = 0) -> np.ndarray:
-    """Uniform ``float64`` in [0, 1) for each key (the top 53 bits of :func:`bits`)."""
+    """Uniform ``float64`` in [0, 1) for each key, shaped like ``robots``."""
     k = _u64(robots)
     u = _unit_draws(np.uint64(_prefix(seed, stream, tick, draw)), np.ascontiguousarray(k).ravel())
     return u.reshape(k.shape)

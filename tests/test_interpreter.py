@@ -244,14 +244,14 @@ def test_and_or_skip_the_right_side_only_where_the_left_decides_every_robot():
     assert [prog.state_names[s] for s in run.state] == ["A", "A", "A"]
 
 
-def test_group_by_state_is_a_stable_sort_of_the_alive_robots():
+def test_group_by_key_is_a_stable_sort_of_the_kept_indices():
     from runtime import kernels
 
     rng = np.random.default_rng(3)
     for n, n_states in ((0, 1), (1, 3), (50, 7), (1000, 4)):
         state = rng.integers(0, n_states, n).astype(np.int16)
         alive = rng.random(n) < 0.8
-        ordered, bounds = kernels.group_by_state(state, alive, n_states)
+        ordered, bounds = kernels.group_by_key(state, alive, n_states)
         robots = np.flatnonzero(alive)
         order = np.argsort(state[robots], kind="stable")
         want = robots[order]
