@@ -1,4 +1,4 @@
-"""The paper's controllers in the simulator: scenario tests (slow; CI runs them)."""
+"""The paper's controllers in the simulator: scenario tests (the long ones marked slow; CI runs them all)."""
 
 import numpy as np
 import pytest
@@ -98,3 +98,86 @@ def test_a_seeded_run_forms_a_path_around_an_obstacle(behavior):
     # The chain goes round the box: every link is clear of it.
     links = shapely.linestrings([s["path"][k:k + 2] for k in range(len(s["path"]) - 1)])
     assert not shapely.intersects(links, arena.obstacle_union()).any()
+
+
+# --- the chain's rules, on a chain laid out by hand ------------------------------------------
+# open1: goal (6.2, 2.0), light (1.2, 2.0). Subgoals at 70 cm steps from the goal toward the nest.
+GOAL = np.array([6.2, 2.0])
+
+
+class Chain:
+    """A few robots of the controller without task allocation in open1: robots 0..k-1 placed as
+    a chain of subgoals (robot 0 next to the goal), the rest exploring from where they stand."""
+
+    def __init__(self, positions, chain: int, params=None):
+        graph = load(SUBGOAL).graph
+        self.program = Program(graph, params)
+        n = len(positions)
+        self.world = World(load_arena("open1"), n, seed=3, positions=positions, headings=np.zeros(n))
+        ctx = primitives.Context(percepts=None, tick=0, seed=3, n=n, config=self.world.config)
+        self.run = self.program.start(n, 3, ctx)
+        self.labels = {label: i for i, label in enumerate(self.program.labels)}
+        self.percepts = self.world.sense(np.full(n, palette.OFF), self.run.payload())
+        self.step()  # tick 0: every robot enters the initial state (Exploring)
+        run, subgoal = self.run, self.program.state_index["Subgoal"]
+        goal_anchor = int(self.program.params["goal_anchor"])
+        for k in range(chain):
+            run.state[k] = subgoal
+            run.entered_tick[k] = run.tick
+            run.vars["placed"][k] = True
+            run.vars["anchor_id"][k] = goal_anchor if k == 0 else k - 1
+            run.vars["my_hops"][k] = run.fields["hops"][k] = k + 1
+        run.vars["explore_budget"][chain:] = 100.0  # the others explore for 100 s
+        for name in ("hops", "robot_id"):  # their bytes are encoded again
+            run.versions[name] = run.versions.get(name, 0) + 1
+        self.percepts = self.world.sense(np.full(n, palette.OFF), run.payload())
+
+    def step(self, ticks: int = 1):
+        for _ in range(ticks):
+            wheels, leds, payload = self.run.step(self.percepts, self.world.alive)
+            self.percepts = self.world.step(wheels, leds, payload)
+
+    def states(self):
+        return [self.program.state_names[s] for s in self.run.state]
+
+
+def _line(*steps):
+    return [GOAL - [0.7 * s, 0.0] for s in steps]
+
+
+def test_a_broken_link_travels_to_the_chains_nest_end_which_then_is_the_part_still_linked_to_the_goal():
+    c = Chain(_line(1, 2, 3, 4, 5), chain=5)
+    c.step(20)
+    assert c.states() == ["Subgoal"] * 5  # a chain at 70 cm steps stands
+    assert c.run.fields["tail"].tolist() == [False, False, False, False, True]
+    c.world.fail([2])  # robot 2 stops and falls silent: robots 3 and 4 have lost the goal side
+    c.step(10)
+    states = c.states()
+    assert states[3] == states[4] == "Recovery"  # 3 lost its anchor, then 4 (3 left the chain)
+    assert states[:2] == ["Subgoal", "Subgoal"] and c.run.vars["placed"][:2].all()
+    assert c.run.fields["tail"][:2].tolist() == [False, True]  # robot 1 is the nest end again
+
+
+def test_a_placed_subgoal_pushed_beyond_hold_range_walks_back_toward_its_anchor():
+    hold = 0.85  # hold_range in path_formation.fsm
+    c = Chain(_line(1, 2, 2 + 0.97 / 0.7), chain=3)  # robot 2 is 97 cm from its anchor
+    c.step(60)
+    assert c.states() == ["Subgoal"] * 3
+    gap = np.hypot(*(c.world.position[2] - c.world.position[1]))
+    assert 0.75 < gap <= hold + 0.01
+
+
+def test_a_robot_coming_toward_the_chains_end_from_beyond_it_is_placed_where_it_first_sees_it():
+    # Robot 2 explores from 1.5 m short of the chain's end (robot 1), on the nest side.
+    positions = _line(1, 2) + [GOAL - [1.4 + 1.5, 0.0]]
+    c = Chain(positions, chain=2, params={"join_chance": 1.0})
+    closest = np.inf
+    for _ in range(400):
+        c.step()
+        closest = min(closest, float(np.hypot(*(c.world.position[2] - c.world.position[1]))))
+        if c.states()[2] == "Subgoal" and c.run.vars["placed"][2]:
+            break
+    assert c.states()[2] == "Subgoal" and c.run.vars["placed"][2], c.states()
+    assert c.run.vars["anchor_id"][2] == 1 and c.run.vars["my_hops"][2] == 3
+    assert closest >= 0.69  # it never came closer than the subgoal gap: placed on the way in
+    assert c.run.transition_counts[c.labels["e"]] == 1
