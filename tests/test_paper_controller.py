@@ -15,17 +15,22 @@ TA = "behaviors/subgoal_task_allocation.fsm"
 SUBGOAL = "behaviors/subgoal.fsm"
 
 
+def _swarm(behavior, n, seed, params=None, positions=None, headings=None):
+    """A behaviour's program running in open1 for ``n`` robots: (program, world, run, percepts
+    of tick 0), stepped by hand as ``runtime.simulate`` does."""
+    program = Program(load(behavior).graph, params)
+    world = World(load_arena("open1"), n, seed=seed, positions=positions, headings=headings)
+    ctx = primitives.Context(percepts=None, tick=0, seed=seed, n=n, config=world.config)
+    run = program.start(n, seed, ctx)
+    return program, world, run, world.sense(np.full(n, palette.OFF), run.payload())
+
+
 @pytest.mark.slow
 def test_task_allocation_engages_n_robots_and_rests_the_others():
-    graph = load(TA).graph
-    program = Program(graph)
     n = 100
-    world = World(load_arena("open1"), n, seed=1)
-    ctx = primitives.Context(percepts=None, tick=0, seed=1, n=n, config=world.config)
-    run = program.start(n, 1, ctx)
+    program, world, run, percepts = _swarm(TA, n, seed=1)
     labels = {label: i for i, label in enumerate(program.labels)}
     founder_state = program.state_index["GoalFounder"]
-    percepts = world.sense(np.full(n, palette.OFF), run.payload())
     founder = None
     for _ in range(20000):
         wheels, leds, payload = run.step(percepts, world.alive)
@@ -110,14 +115,10 @@ class Chain:
     a chain of subgoals (robot 0 next to the goal), the rest exploring from where they stand."""
 
     def __init__(self, positions, chain: int, params=None):
-        graph = load(SUBGOAL).graph
-        self.program = Program(graph, params)
         n = len(positions)
-        self.world = World(load_arena("open1"), n, seed=3, positions=positions, headings=np.zeros(n))
-        ctx = primitives.Context(percepts=None, tick=0, seed=3, n=n, config=self.world.config)
-        self.run = self.program.start(n, 3, ctx)
+        self.program, self.world, self.run, self.percepts = _swarm(
+            SUBGOAL, n, seed=3, params=params, positions=positions, headings=np.zeros(n))
         self.labels = {label: i for i, label in enumerate(self.program.labels)}
-        self.percepts = self.world.sense(np.full(n, palette.OFF), self.run.payload())
         self.step()  # tick 0: every robot enters the initial state (Exploring)
         run, subgoal = self.run, self.program.state_index["Subgoal"]
         goal_anchor = int(self.program.params["goal_anchor"])
@@ -128,7 +129,7 @@ class Chain:
             run.vars["anchor_id"][k] = goal_anchor if k == 0 else k - 1
             run.vars["my_hops"][k] = run.fields["hops"][k] = k + 1
         run.vars["explore_budget"][chain:] = 100.0  # the others explore for 100 s
-        for name in ("hops", "robot_id"):  # their bytes are encoded again
+        for name in ("hops", "robot_id"):  # written here, not by an action: encode them again
             run.versions[name] = run.versions.get(name, 0) + 1
         self.percepts = self.world.sense(np.full(n, palette.OFF), run.payload())
 
