@@ -12,6 +12,7 @@ from __future__ import annotations
 import difflib
 import functools
 import gc
+import hashlib
 import math
 import os
 from dataclasses import dataclass, field
@@ -23,6 +24,7 @@ from fsmlang import syntax as s
 from fsmlang import types as t
 from fsmlang.diagnostics import Diagnostic, has_errors, source_lines
 from fsmlang.parser import parse
+from fsmlang.printer import expr_text
 
 FIELD_SIZES = {"u8": 1, "u16": 2, "flag": 1, "enum": 1}
 MAX_MESSAGE_BYTES = 64
@@ -107,7 +109,9 @@ class Builder:
         self.vars: dict[str, t.Type] = {}
         self.fields: dict[str, m.MessageField] = {}
         self.enum_members: dict[str, int] = {}
-        self.sites = 0
+        self.owner = ""  # the state or transition whose expressions are being built
+        self.site_counts: dict[tuple[str, str], int] = {}  # (owner, call text) -> calls so far
+        self.site_keys: set[int] = set()
         self.kinds: dict[str, str] = {}  # declared name -> "parameter" | "variable" | "message field"
         self.broken: set[str] = set()  # declared names whose declaration had an error
         self.message_name: str | None = None
@@ -340,6 +344,7 @@ class Builder:
         return names
 
     def state(self, d: s.StateDecl) -> m.State:
+        self.owner = f"state {d.name}"
         markers = {}
         for name, span in d.markers:
             if name in markers:
@@ -397,6 +402,7 @@ class Builder:
                 continue
             labels[d.label] = d.label_span
             self.usage.transition_spans[d.label] = d.label_span
+            self.owner = f"transition {d.label}"
             ok = True
             for name, span in list(d.sources) + [(d.target, d.target_span)]:
                 if name not in states:
@@ -630,8 +636,25 @@ class Builder:
             result = field_type or t.NUMBER
         else:
             result = catalogue.type_of(prim.result)
-        self.sites += 1
-        return _Typed(m.Call(type=result.name, name=name, args=args, site=self.sites), result)
+        site = self._site(expr_text(m.Call(type=result.name, name=name, args=args)))
+        return _Typed(m.Call(type=result.name, name=name, args=args, site=site), result)
+
+    def _site(self, text: str) -> int:
+        """A call site's key (31 bits): a hash of the state or transition it is written in, the
+        call as written, and how many identical calls come before it there. Randomness streams
+        and per-call state key on it, so an edit elsewhere leaves every other call's draws as
+        they were, and two controllers that share states draw the same numbers in them (paired
+        seeds compare them on the same swarms until they act differently)."""
+        k = self.site_counts.get((self.owner, text), 0)
+        self.site_counts[(self.owner, text)] = k + 1
+        salt = 0
+        while True:
+            digest = hashlib.blake2b(f"{self.owner}|{text}|{k}|{salt}".encode(), digest_size=4).digest()
+            key = int.from_bytes(digest, "big") >> 1
+            if key not in self.site_keys:
+                self.site_keys.add(key)
+                return key
+            salt += 1
 
     def _unary(self, e: s.Unary, const, message):
         operand = self.expr(e.operand, const, message)

@@ -49,7 +49,7 @@ class Call(Node):
     type: str
     name: str  # a fsmlang.catalogue primitive
     args: dict[str, Expr] = {}
-    site: int = 0  # call-site number: randomness streams and per-call state key on it
+    site: int = 0  # call-site key (builder._site): randomness streams and per-call state key on it
 
 
 class Unary(Node):

@@ -14,8 +14,8 @@ Argument conventions (what the interpreter passes):
 * ``where`` (a ``pred``): a bool array ``(M,)`` over ``ctx.percepts``' received messages;
 * ``field``: a float array ``(M,)``, that field's decoded value in each received message;
 * an optional argument left out is simply not passed (``within`` then means the sensor's range);
-* ``chance`` / ``uniform`` / ``wander`` also take ``stream``, a small int per call site, so two
-  call sites draw independently (see :mod:`runtime.rng`).
+* ``chance`` / ``uniform`` / ``wander`` also take ``stream``, the call site's key (31 bits, see
+  ``fsmlang.builder.Builder._site``), so two call sites draw independently (see :mod:`runtime.rng`).
 
 Motion semantics: unit vectors unless the doc says otherwise; zero when the target is not seen.
 ``keep`` and ``align`` stop (zero) within ``ctx.arrival`` (5 mm) of their goal, which keeps a
@@ -521,10 +521,9 @@ def repel(ctx: Context, target, within=None) -> np.ndarray:
     return kernels.seg_repel(p.blob_start, mask, np.ascontiguousarray(p.blob_angle))
 
 
-@_impl("align")
-def align(ctx: Context, a, b) -> np.ndarray:
-    fa, pa = _nearest_point(ctx, a)
-    fb, pb = _nearest_point(ctx, b)
+def _toward_segment(ctx: Context, fa, pa, fb, pb) -> np.ndarray:
+    """Unit vectors toward the nearest point of the segment from ``pa`` to ``pb`` (robot frame);
+    zero within ``ctx.arrival`` of it, or where either end is missing (``fa``, ``fb``)."""
     seg = pb - pa
     ll = (seg * seg).sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -534,6 +533,16 @@ def align(ctx: Context, a, b) -> np.ndarray:
     out = _normalised(q, ctx.arrival)
     out[~(fa & fb)] = 0.0
     return out
+
+
+@_impl("align")
+def align(ctx: Context, a, b) -> np.ndarray:
+    return _toward_segment(ctx, *_nearest_point(ctx, a), *_nearest_point(ctx, b))
+
+
+@_impl("align_senders")
+def align_senders(ctx: Context, a, b) -> np.ndarray:
+    return _toward_segment(ctx, *_nearest_sender(ctx, a), *_nearest_sender(ctx, b))
 
 
 @_impl("forward")

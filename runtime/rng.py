@@ -23,7 +23,7 @@ _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(
 _TO_UNIT = 1.0 / 9007199254740992.0  # 2**-53
 _MASK = 0xFFFFFFFFFFFFFFFF
 
-# Streams the runtime itself uses; call sites in controllers get small ints from the interpreter,
+# Streams the runtime itself uses; call sites in controllers get 31-bit keys from the builder,
 # so the runtime's own streams sit far above them.
 STREAM_HEADING = 1 << 40
 STREAM_RAB_DROP = (1 << 40) + 1

@@ -165,18 +165,10 @@ def test_table_one_parameters(ta):
     assert p["goal_detection"] == pytest.approx(0.3)
 
 
-def _without_sites(node):
-    """A model dump without call-site numbers (they count calls across the whole behaviour)."""
-    def strip(x):
-        if isinstance(x, dict):
-            return {k: strip(v) for k, v in x.items() if k != "site"}
-        if isinstance(x, list):
-            return [strip(v) for v in x]
-        return x
-    return strip(node.model_dump())
-
-
 def test_both_controllers_share_the_fragment(ta, subgoal):
     assert ta.files[1].endswith("common/path_formation.fsm")
     assert subgoal.files[1].endswith("common/path_formation.fsm")
-    assert _without_sites(ta.state("Recovery")) == _without_sites(subgoal.state("Recovery"))
+    # the shared states are the same, call-site keys included (their random draws are the same)
+    for name in ["ReturnToNest", "Subgoal", "Optimisation1", "Optimisation2", "Recovery", "Resting"]:
+        assert ta.state(name).model_dump() == subgoal.state(name).model_dump(), name
+    assert ta.state("Exploring").motion == subgoal.state("Exploring").motion

@@ -25,6 +25,24 @@ def _swarm(behavior, n, seed, params=None, positions=None, headings=None):
     return program, world, run, world.sense(np.full(n, palette.OFF), run.payload())
 
 
+
+def test_both_controllers_move_alike_until_the_goal_is_found():
+    """Paired seeds compare the controllers on the same swarms: until a robot finds the goal they
+    do the same thing, and since call sites key their randomness by their text (not by their
+    place in the file), they draw the same numbers too, so every robot moves the same."""
+    swarms = [_swarm(b, 100, seed=7) for b in (SUBGOAL, TA)]
+    for tick in range(300):
+        steps = []
+        for program, world, run, percepts in swarms:
+            steps.append(run.step(percepts, world.alive))
+        (w0, *_), (w1, *_) = steps
+        assert np.array_equal(w0, w1), f"wheel speeds differ at tick {tick}"
+        swarms = [(p, w, r, w.step(*step)) for (p, w, r, _), step in zip(swarms, steps, strict=True)]
+    (_, world0, run0, _), (_, world1, run1, _) = swarms
+    assert np.array_equal(world0.position, world1.position)
+    returned = run0.transition_counts[run0.program.labels.index("b")]
+    assert returned > 100  # many trips ended and began again (with draws) in those 30 s
+
 @pytest.mark.slow
 def test_task_allocation_engages_n_robots_and_rests_the_others():
     n = 100
