@@ -32,9 +32,7 @@ def test_both_controllers_move_alike_until_the_goal_is_found():
     place in the file), they draw the same numbers too, so every robot moves the same."""
     swarms = [_swarm(b, 100, seed=7) for b in (SUBGOAL, TA)]
     for tick in range(300):
-        steps = []
-        for program, world, run, percepts in swarms:
-            steps.append(run.step(percepts, world.alive))
+        steps = [run.step(percepts, world.alive) for _, world, run, percepts in swarms]
         (w0, *_), (w1, *_) = steps
         assert np.array_equal(w0, w1), f"wheel speeds differ at tick {tick}"
         swarms = [(p, w, r, w.step(*step)) for (p, w, r, _), step in zip(swarms, steps, strict=True)]
@@ -130,26 +128,33 @@ GOAL = np.array([6.2, 2.0])
 
 class Chain:
     """A few robots of the controller without task allocation in open1: robots 0..k-1 placed as
-    a chain of subgoals (robot 0 next to the goal), the rest exploring from where they stand."""
+    a chain of subgoals (robot 0 next to the goal), the rest exploring from where they stand.
+    With ``state="Optimisation2"`` the chain is a formed path whose robots have done their
+    alignment pass (in that state for 100 s, sending `formed`)."""
 
-    def __init__(self, positions, chain: int, params=None):
+    def __init__(self, positions, chain: int, params=None, state: str = "Subgoal"):
         n = len(positions)
         self.program, self.world, self.run, self.percepts = _swarm(
             SUBGOAL, n, seed=3, params=params, positions=positions, headings=np.zeros(n))
         self.labels = {label: i for i, label in enumerate(self.program.labels)}
         self.step()  # tick 0: every robot enters the initial state (Exploring)
-        run, subgoal = self.run, self.program.state_index["Subgoal"]
+        run = self.run
         goal_anchor = int(self.program.params["goal_anchor"])
+        formed = state == "Optimisation2"
         for k in range(chain):
-            run.state[k] = subgoal
-            run.entered_tick[k] = run.tick
+            run.state[k] = self.program.state_index[state]
+            run.entered_tick[k] = run.tick - (1000 if formed else 0)
             run.vars["placed"][k] = True
+            run.vars["optimising"][k] = state != "Subgoal"
             run.vars["anchor_id"][k] = goal_anchor if k == 0 else k - 1
             run.vars["my_hops"][k] = run.fields["hops"][k] = k + 1
+            run.fields["formed"][k] = formed
         run.vars["explore_budget"][chain:] = 100.0  # the others explore for 100 s
-        for name in ("hops", "robot_id"):  # written here, not by an action: encode them again
+        for name in ("hops", "robot_id", "formed"):  # written here, not by an action: encode again
             run.versions[name] = run.versions.get(name, 0) + 1
-        self.percepts = self.world.sense(np.full(n, palette.OFF), run.payload())
+        leds = np.full(n, palette.OFF)  # what the camera sees this first tick: the chain's colours
+        leds[:chain] = palette.COLOUR_INDEX["red_yellow" if formed else "red"]
+        self.percepts = self.world.sense(leds, run.payload())
 
     def step(self, ticks: int = 1):
         for _ in range(ticks):
@@ -200,3 +205,40 @@ def test_a_robot_coming_toward_the_chains_end_from_beyond_it_is_placed_where_it_
     assert c.run.vars["anchor_id"][2] == 1 and c.run.vars["my_hops"][2] == 3
     assert closest >= 0.69  # it never came closer than the subgoal gap: placed on the way in
     assert c.run.transition_counts[c.labels["e"]] == 1
+
+
+
+def test_a_formed_path_goes_on_straightening_between_its_fixed_ends():
+    # Five path robots 70 cm apart on the line y = 2 toward the nest, the middle one 30 cm off it.
+    positions = _line(1, 2, 3, 4, 5)
+    positions[2] = positions[2] + [0.0, 0.3]
+    c = Chain(positions, chain=5, state="Optimisation2")
+    start = c.world.position.copy()
+    c.step(600)
+    assert c.states() == ["Optimisation2"] * 5
+    assert np.abs(c.world.position[:, 1] - 2.0).max() < 0.03  # taut along the line
+    assert np.hypot(*(c.world.position[0] - start[0])) < 0.01  # the goal end holds
+    assert np.hypot(*(c.world.position[4] - start[4])) < 0.01  # the nest end (no follower) holds
+
+
+def test_a_deciding_robot_that_lost_patience_rests_without_relaying_a_termination():
+    # Robots 0 and 1 in open1's nest have been deciding for 100 s (past decision_patience, 60 s);
+    # robot 1 hears resting robot 2, which heard the termination and relays it; robot 0, at the
+    # nest's far corner, is beyond range-and-bearing reach (3 m) of both.
+    n = 3
+    program, world, run, percepts = _swarm(TA, n, seed=5, positions=[(0.3, 0.6), (1.9, 3.2), (2.1, 3.4)],
+                                           headings=np.zeros(n))
+    assert min(np.hypot(*(world.position[0] - world.position[k])) for k in (1, 2)) > 3.0
+    wheels, leds, payload = run.step(percepts, world.alive)  # tick 0: everyone enters Exploring
+    percepts = world.step(wheels, leds, payload)
+    deciding, resting = program.state_index["DecisionMaking"], program.state_index["Resting"]
+    run.state[:] = [deciding, deciding, resting]
+    run.entered_tick[:] = [run.tick - 1000, run.tick - 1000, run.tick]
+    run.vars["rest_for"][2] = 1e5
+    run.fields["terminate"][2] = True
+    run.versions["terminate"] = run.versions.get("terminate", 0) + 1  # written here: encode it
+    percepts = world.sense(np.full(n, palette.OFF), run.payload())
+    run.step(percepts, world.alive)
+    labels = program.labels
+    assert [labels[f] for f in run.fired[:2]] == ["l", "l"]  # both rest in the nest
+    assert run.fields["terminate"].tolist() == [False, True, True]  # only robot 1 relays it
