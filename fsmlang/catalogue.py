@@ -126,11 +126,11 @@ PRIMITIVES: dict[str, Primitive] = {
         _p("align", "motion", [("a", "target"), ("b", "target")], "vector",
            "Toward the nearest point of the segment between the nearest `a` and the nearest `b`: "
            "the heuristic optimisation's alignment between sub-nest and subgoal."),
-        _p("align_senders", "motion", [("a", "pred"), ("b", "pred")], "vector",
-           "`align` by range-and-bearing: toward the nearest point of the segment between the "
-           "nearest sender whose message satisfies `a` and the nearest whose message satisfies "
-           "`b`; zero when either is not heard (a robot straightens a chain between two robots "
-           "named in their messages, where colours cannot tell its neighbours apart)."),
+        _p("midway_senders", "motion", [("a", "pred"), ("b", "pred")], "vector",
+           "Toward the point midway between the nearest sender whose message satisfies `a` and the "
+           "nearest whose message satisfies `b` (range-and-bearing); zero at it or when either is "
+           "not heard. Repeated along a chain, it pulls the chain taut and spaces its robots "
+           "evenly (a robot never moves farther from its two neighbours than they are apart)."),
         _p("slide", "motion", [("side", "number")], "vector",
            "Along the obstacle the proximity rays see: away from it turned 90 degrees to the left "
            "(side > 0) or right (side < 0); zero when clear. Added to a potential field, it lets a "

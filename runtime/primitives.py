@@ -521,9 +521,10 @@ def repel(ctx: Context, target, within=None) -> np.ndarray:
     return kernels.seg_repel(p.blob_start, mask, np.ascontiguousarray(p.blob_angle))
 
 
-def _toward_segment(ctx: Context, fa, pa, fb, pb) -> np.ndarray:
-    """Unit vectors toward the nearest point of the segment from ``pa`` to ``pb`` (robot frame);
-    zero within ``ctx.arrival`` of it, or where either end is missing (``fa``, ``fb``)."""
+@_impl("align")
+def align(ctx: Context, a, b) -> np.ndarray:
+    fa, pa = _nearest_point(ctx, a)
+    fb, pb = _nearest_point(ctx, b)
     seg = pb - pa
     ll = (seg * seg).sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -535,14 +536,13 @@ def _toward_segment(ctx: Context, fa, pa, fb, pb) -> np.ndarray:
     return out
 
 
-@_impl("align")
-def align(ctx: Context, a, b) -> np.ndarray:
-    return _toward_segment(ctx, *_nearest_point(ctx, a), *_nearest_point(ctx, b))
-
-
-@_impl("align_senders")
-def align_senders(ctx: Context, a, b) -> np.ndarray:
-    return _toward_segment(ctx, *_nearest_sender(ctx, a), *_nearest_sender(ctx, b))
+@_impl("midway_senders")
+def midway_senders(ctx: Context, a, b) -> np.ndarray:
+    fa, pa = _nearest_sender(ctx, a)
+    fb, pb = _nearest_sender(ctx, b)
+    out = _normalised(0.5 * (pa + pb), ctx.arrival)
+    out[~(fa & fb)] = 0.0
+    return out
 
 
 @_impl("forward")

@@ -63,7 +63,7 @@ def test_every_primitive_runs_on_empty_percepts():
         args = {a.name: values[a.name] for a in prim.args}
         if name == "align":
             args = {"a": bit(RED), "b": bit(BLUE)}
-        if name == "align_senders":
+        if name == "midway_senders":
             args = {"a": np.zeros(0, bool), "b": np.zeros(0, bool)}
         call(name, ctx, **args)
 
@@ -303,23 +303,26 @@ def test_motions_toward_a_sender():
 
 
 
-def test_align_between_senders():
-    # robot 0 hears robot 1 at (1, 1) (field 0 = 1) and robot 2 at (1, -1) (field 0 = 2): toward
-    # (1, 0); robot 1 hears only robot 0 (field 0 = 1): no segment, zero; robot 2 nothing
+def test_midway_between_senders():
+    # robot 0 hears robot 1 at (1, 1) (field 0 = 1) and robot 2 at (3, -1) (field 0 = 2): toward
+    # the midpoint (2, 0); robot 1 hears only robot 0 (field 0 = 1): zero; robot 2 nothing
     messages = [
         (0, 1, math.sqrt(2), math.pi / 4, [1, 0, 0]),
-        (0, 2, math.sqrt(2), -math.pi / 4, [2, 0, 0]),
+        (0, 2, math.sqrt(10), math.atan2(-1, 3), [2, 0, 0]),
         (1, 0, 1.0, 0.0, [1, 0, 0]),
     ]
     p = Percepts.build(3, messages=messages)
     ctx = ctx_for(p)
     field0 = p.msg_data[:, 0]
-    v = call("align_senders", ctx, a=field0 == 1, b=field0 == 2)
+    v = call("midway_senders", ctx, a=field0 == 1, b=field0 == 2)
     assert v[0] == pytest.approx([1.0, 0.0], abs=1e-12)
     assert v[1] == pytest.approx([0.0, 0.0])
     assert v[2] == pytest.approx([0.0, 0.0])
-    # the same two senders named the other way round: the same segment
-    assert call("align_senders", ctx, a=field0 == 2, b=field0 == 1)[0] == pytest.approx([1.0, 0.0], abs=1e-12)
+    # the two senders the other way round: the same point; at the midpoint itself: zero
+    assert call("midway_senders", ctx, a=field0 == 2, b=field0 == 1)[0] == pytest.approx([1.0, 0.0], abs=1e-12)
+    at = Percepts.build(1, messages=[(0, 1, 1.0, 0.0, [1, 0, 0]), (0, 2, 1.0, math.pi, [2, 0, 0])])
+    f = at.msg_data[:, 0]
+    assert call("midway_senders", ctx_for(at), a=f == 1, b=f == 2)[0] == pytest.approx([0.0, 0.0])
 
 # --------------------------------------------------------------------------- rng
 
