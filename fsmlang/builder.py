@@ -636,12 +636,13 @@ class Builder:
             result = field_type or t.NUMBER
         else:
             result = catalogue.type_of(prim.result)
-        site = self._site(expr_text(m.Call(type=result.name, name=name, args=args)))
+        site = self._site(expr_text(m.Call(type=result.name, name=name, args=args))) if prim.per_site else 0
         return _Typed(m.Call(type=result.name, name=name, args=args, site=site), result)
 
     def _site(self, text: str) -> int:
-        """A call site's key (31 bits): a hash of the state or transition it is written in, the
-        call as written, and how many identical calls come before it there. Randomness streams
+        """The key of a call site of a primitive that draws random numbers or keeps state per
+        site (31 bits): a hash of the state or transition it is written in, the call as written,
+        and how many identical calls come before it there. Randomness streams
         and per-call state key on it, so an edit elsewhere leaves every other call's draws as
         they were, and two controllers that share states draw the same numbers in them (paired
         seeds compare them on the same swarms until they act differently)."""

@@ -39,6 +39,7 @@ class Primitive:
     args: tuple[Arg, ...]
     result: str  # a type name, or "quantity" (the dimension of the quantity arguments)
     doc: str
+    per_site: bool = False  # draws random numbers or keeps state of its own at each call site
 
     @property
     def arity(self) -> tuple[int, int]:
@@ -46,8 +47,8 @@ class Primitive:
         return required, len(self.args)
 
 
-def _p(name, kind, args, result, doc):
-    return Primitive(name, kind, tuple(Arg(*a) for a in args), result, doc)
+def _p(name, kind, args, result, doc, per_site=False):
+    return Primitive(name, kind, tuple(Arg(*a) for a in args), result, doc, per_site)
 
 
 WITHIN = ("within", "length", True)
@@ -61,9 +62,9 @@ PRIMITIVES: dict[str, Primitive] = {
         _p("time", "query", [], "duration", "Simulated time since the start of the run."),
         _p("id", "query", [], "number", "The robot's identifier (0 .. N-1), as sent in messages."),
         _p("chance", "query", [("p", "number")], "bool",
-           "True with probability p, drawn each time from the robot's own seeded stream."),
+           "True with probability p, drawn each time from the robot's own seeded stream.", per_site=True),
         _p("uniform", "query", [("low", "number"), ("high", "number")], "number",
-           "A number drawn uniformly in [low, high) from the robot's own seeded stream."),
+           "A number drawn uniformly in [low, high) from the robot's own seeded stream.", per_site=True),
         # --- arithmetic helpers ------------------------------------------------------------------
         _p("min", "query", [("a", "quantity"), ("b", "quantity")], "quantity", "The smaller of a and b."),
         _p("max", "query", [("a", "quantity"), ("b", "quantity")], "quantity", "The larger of a and b."),
@@ -104,11 +105,11 @@ PRIMITIVES: dict[str, Primitive] = {
            "Up the light's field, around obstacles: a robot that meets an obstacle in the field's "
            "way follows its boundary (on its left for side > 0, right for side < 0; for side 0 on "
            "the side the field leans toward along the obstacle where it meets it) until it is "
-           "2 % further up the field than where it met it (a Bug algorithm; no potential-field traps)."),
+           "2 % further up the field than where it met it (a Bug algorithm; no potential-field traps).", per_site=True),
         _p("away_from_light_around", "motion", [("side", "number")], "vector",
-           "Down the light's field, around obstacles (as `toward_light_around`)."),
+           "Down the light's field, around obstacles (as `toward_light_around`).", per_site=True),
         _p("wander", "motion", [("spread", "angle")], "vector",
-           "A unit vector whose direction random-walks by up to `spread` each tick (per-robot seeded)."),
+           "A unit vector whose direction random-walks by up to `spread` each tick (per-robot seeded).", per_site=True),
         _p("approach", "motion", [("target", "target")], "vector",
            "Toward the nearest blob of `target`; zero when none is seen."),
         _p("keep", "motion", [("target", "target"), ("distance", "length")], "vector",
@@ -130,7 +131,7 @@ PRIMITIVES: dict[str, Primitive] = {
            "Toward the point midway between the nearest sender whose message satisfies `a` and the "
            "nearest whose message satisfies `b` (range-and-bearing); zero at it or when either is "
            "not heard. Repeated along a chain, it pulls the chain taut and spaces its robots "
-           "evenly (a robot never moves farther from its two neighbours than they are apart)."),
+           "evenly (at the midpoint a robot is half its two neighbours' distance from each)."),
         _p("slide", "motion", [("side", "number")], "vector",
            "Along the obstacle the proximity rays see: away from it turned 90 degrees to the left "
            "(side > 0) or right (side < 0); zero when clear. Added to a potential field, it lets a "

@@ -19,7 +19,6 @@ A robot that has failed does nothing: LED off, wheels still, nothing sent.
 
 from __future__ import annotations
 
-import inspect
 from dataclasses import dataclass
 
 import numpy as np
@@ -232,9 +231,9 @@ class Program:
         # messages only; everything else is computed once per tick for the whole swarm and kept
         # until an action changes what it reads (the versions of those names).
         cacheable = not (reads and pred_args)
-        # Primitives that take a `stream` (random ones, and those keeping per-robot state between
+        # Primitives marked `per_site` (random ones, and those keeping per-robot state between
         # ticks) belong to their call site: each site draws its own numbers, keeps its own state.
-        random = "stream" in inspect.signature(impl).parameters
+        random = spec.per_site
         stream = {"stream": e.site} if random else {}
         # Identical calls in several states share one value; random ones keep their site.
         site = (e.site,) if random else expr_text(e)

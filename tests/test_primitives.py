@@ -68,6 +68,12 @@ def test_every_primitive_runs_on_empty_percepts():
         call(name, ctx, **args)
 
 
+
+def test_primitives_marked_per_site_are_those_that_take_a_stream():
+    for name, prim in PRIMITIVES.items():
+        takes = "stream" in inspect.signature(IMPLEMENTATIONS[name]).parameters
+        assert prim.per_site == takes, name
+
 # --------------------------------------------------------------------------- scalars
 
 
