@@ -128,6 +128,8 @@ def trace_meta(result, graph, arena, config) -> dict:
         "tick_seconds": config.tick,
         "states": result.state_names,
         "labels": result.labels,
+        # each label's declared edge: its source states (comma-separated) and its target
+        "transitions": [[", ".join(t.sources), t.target] for t in graph.transitions],
         "colours": list(palette.COLOURS),
         "landmarks": list(palette.LANDMARKS),
         "summary": result.summary(),

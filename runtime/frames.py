@@ -118,11 +118,16 @@ def state_colours(trace: Trace) -> list[str | None]:
 
 
 def label_transitions(trace: Trace) -> list[tuple[str, str] | None]:
-    """Each transition label's ``(from, to)`` states as seen in the trace (the most frequent
-    pair when the label fired; a record's state is the one after its firing); None if it never
+    """Each transition label's ``(from, to)``: as the behaviour declares it when the trace's
+    meta says (``transitions``), else as seen in the trace (the most frequent pair when the
+    label fired; a record's state is the one after its firing, so with ``every`` > 1 a robot
+    that fired two transitions between records shows the wrong source); None if it never
     fired in a recorded tick."""
     states = list(trace.meta["states"])
     labels = list(trace.meta.get("labels", []))
+    declared = trace.meta.get("transitions")
+    if declared is not None and len(declared) == len(labels):
+        return [(src, dst) for src, dst in declared]
     out: list[tuple[str, str] | None] = [None] * len(labels)
     if len(trace.tick) < 2 or not labels:
         return out

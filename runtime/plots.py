@@ -48,6 +48,12 @@ def _is_light(c) -> bool:
     return sum(c) > 3 * 235
 
 
+def _sources(text: str) -> str:
+    """A transition's sources for a one-line legend entry: the first, and how many more."""
+    names = [n.strip() for n in text.split(",")]
+    return names[0] if len(names) == 1 else f"{names[0]} +{len(names) - 1}"
+
+
 def _wrap(names: list[str], width: int = 28) -> str:
     lines, cur = [], ""
     for n in names:
@@ -164,7 +170,7 @@ def state_figure(trace: Trace | str | Path, size: tuple[float, float] = (10.0, 6
         if not fb[:, j].any():
             continue
         any_fired = True
-        desc = f"{lab}: {trans[j][0]} \u2192 {trans[j][1]}" if trans[j] else lab
+        desc = f"{lab}: {_sources(trans[j][0])} \u2192 {trans[j][1]}" if trans[j] else lab
         bx.stairs(fb[:, j], edges, color=LABEL_CYCLE[j % len(LABEL_CYCLE)], linewidth=1.6,
                   label=desc, baseline=None)
     if any_fired:

@@ -11,7 +11,9 @@ Arrays (T ticks recorded, N robots):
   ticks; these counts miss none);
 * ``tick`` int64 (T,): the tick of each record (``every`` > 1 keeps one tick in ``every``);
 * ``meta``: a JSON string with behaviour, arena (name and file), seed, robots, tick seconds,
-  states, labels, colours, landmarks and the summary of the run (``fsmlang simulate --json``'s).
+  states, labels, each label's declared edge (``transitions``: ``[sources, target]``, the
+  sources comma-separated), colours, landmarks and the summary of the run (``fsmlang simulate
+  --json``'s).
 
 Read with ``load_trace(path) -> Trace``; the replay viewer and the plots use it.
 """

@@ -111,6 +111,10 @@ def test_state_colours_and_transitions():
     tr = synthetic_trace()
     assert fr.state_colours(tr) == ["red", "red_yellow", "white"]
     assert fr.label_transitions(tr) == [("Alpha", "Beta"), ("Beta", "Gamma")]
+    # declared edges, when the trace has them, win over what the records suggest
+    tr.meta["transitions"] = [["Alpha, Gamma", "Beta"], ["Beta", "Gamma"]]
+    assert fr.label_transitions(tr) == [("Alpha, Gamma", "Beta"), ("Beta", "Gamma")]
+    del tr.meta["transitions"]
     tr.meta["states"].append("Never")
     assert fr.state_colours(tr)[-1] is None
 
