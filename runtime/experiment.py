@@ -698,6 +698,7 @@ CREATE TABLE IF NOT EXISTS trials (
     formed INTEGER NOT NULL,
     formation_tick INTEGER,
     path_length_m REAL,
+    path_intact INTEGER,
     path_json TEXT NOT NULL,
     active_robot_seconds REAL NOT NULL,
     engaged_robots INTEGER NOT NULL,
@@ -713,7 +714,8 @@ CREATE TABLE IF NOT EXISTS trials (
 
 TRIAL_COLUMNS = ["key", "sweep_id", "behavior", "behavior_name", "behavior_sha256", "arena",
                  "arena_name", "arena_sha256", "robots", "trial", "seed", "max_ticks", "params_json",
-                 "failures_json", "ticks", "formed", "formation_tick", "path_length_m", "path_json",
+                 "failures_json", "ticks", "formed", "formation_tick", "path_length_m", "path_intact",
+                 "path_json",
                  "active_robot_seconds", "engaged_robots", "state_counts_json",
                  "transition_counts_json", "astar_m", "geodesic_m", "wall_seconds", "version",
                  "finished"]
@@ -726,6 +728,9 @@ def connect(path: Path) -> sqlite3.Connection:
     conn.execute("PRAGMA journal_mode=WAL")
     conn.execute("PRAGMA synchronous=NORMAL")
     conn.executescript(SCHEMA)
+    have = {r[1] for r in conn.execute("PRAGMA table_info(trials)")}
+    if "path_intact" not in have:  # a database from before the column: its trials say NULL
+        conn.execute("ALTER TABLE trials ADD COLUMN path_intact INTEGER")
     conn.commit()
     return conn
 
@@ -753,6 +758,7 @@ def store_trial(conn, sweep_id: int, plan: Plan, t: TrialSpec, summary: dict) ->
         "failures_json": _canonical(plan.failures) if plan.failures else None,
         "ticks": summary["ticks"], "formed": int(bool(summary["formed"])),
         "formation_tick": summary["formation_tick"], "path_length_m": summary["path_length_m"],
+        "path_intact": None if summary.get("path_intact") is None else int(bool(summary["path_intact"])),
         "path_json": json.dumps(summary["path"]),
         "active_robot_seconds": summary["active_robot_seconds"],
         "engaged_robots": summary["engaged_robots"],
@@ -780,6 +786,7 @@ def load_rows(conn, plan: Plan) -> list[dict]:
             continue
         d = dict(r)
         d["formed"] = bool(d["formed"])
+        d["path_intact"] = None if d["path_intact"] is None else bool(d["path_intact"])
         for col in ("params_json", "failures_json", "path_json", "state_counts_json",
                     "transition_counts_json"):
             d[col[:-5]] = json.loads(d.pop(col)) if d[col] is not None else None
@@ -794,7 +801,7 @@ def load_rows(conn, plan: Plan) -> list[dict]:
 
 
 CSV_COLUMNS = ["behavior", "behavior_name", "arena", "arena_name", "robots", "trial", "seed",
-               "max_ticks", "ticks", "formed", "formation_tick", "path_length_m", "astar_m",
+               "max_ticks", "ticks", "formed", "formation_tick", "path_length_m", "path_intact", "astar_m",
                "geodesic_m", "path_ratio", "active_robot_seconds", "engaged_robots", "wall_seconds",
                "params", "failures", "state_counts", "transition_counts", "behavior_sha256",
                "arena_sha256", "version", "key", "sweep_id", "finished"]

@@ -143,8 +143,11 @@ def test_same_rows_serial_pool_and_dask(tmp_path):
     assert stable(pool.rows) == stable(serial.rows)
     assert {r["seed"] for r in serial.rows} == {t.seed for t in serial.plan.trials}
     assert all(r["astar_m"] > r["geodesic_m"] > 0 for r in serial.rows)
+    # whether the path still existed at the end is stored (a formed path may break later)
+    assert all(isinstance(r["path_intact"], bool) for r in serial.rows)
     csv_lines = (tmp_path / "serial" / "trials.csv").read_text().splitlines()
     assert len(csv_lines) == 5 and csv_lines[0].startswith("behavior,")
+    assert "path_intact" in csv_lines[0].split(",")
     if not HAVE_DASK:
         pytest.skip("dask/distributed not installed: serial and pool compared only")
     from distributed import LocalCluster
@@ -239,7 +242,7 @@ def fake_trial(behavior, arena, robots, seed, max_ticks, params=None, failures=N
     return {"behavior": Path(behavior).stem, "arena": arena, "robots": robots, "seed": seed,
             "ticks": tick + hold_ticks if formed else max_ticks, "formed": formed,
             "formation_tick": tick if formed else None, "path_length_m": length if formed else None,
-            "path": path if formed else [], "active_robot_seconds": (300.0 if ta else 900.0) + seed % 11,
+            "path_intact": formed, "path": path if formed else [], "active_robot_seconds": (300.0 if ta else 900.0) + seed % 11,
             "engaged_robots": 5, "state_counts": {"Exploring": robots}, "transition_counts": {"a": 1},
             "wall_seconds": 0.0, "sources_sha256": ex._sources_digest(shas), "version": "test"}
 
@@ -293,3 +296,14 @@ def test_table_iii_and_figures(tmp_path):
         names = sorted(p.name for p in res.figures)
         assert names == ["box_formation_time.png", "box_path_ratio.png", "paths.png"]
         assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in res.figures)
+
+
+def test_a_database_from_before_path_intact_gains_the_column(tmp_path):
+    import sqlite3
+
+    db = tmp_path / "trials.sqlite"
+    old = sqlite3.connect(str(db))
+    old.executescript(ex.SCHEMA.replace("    path_intact INTEGER,\n", ""))
+    old.close()
+    conn = ex.connect(db)
+    assert "path_intact" in {r[1] for r in conn.execute("PRAGMA table_info(trials)")}
