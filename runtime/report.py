@@ -103,6 +103,10 @@ def _rate(k: int, n: int) -> str:
     return f"{k}/{n} ({100 * k / n:.0f}%)" if n else DASH
 
 
+def _intact(k: int | None, n: int) -> str:
+    return DASH if k is None or not n else f"{k}/{n}"
+
+
 def _reduction(ta: list[float], base: list[float]) -> float | None:
     mb, mt = median(base), median(ta)
     if mb is None or mt is None or mb <= 0:
@@ -123,6 +127,10 @@ def cell_stats(group: list[dict]) -> dict:
     return {
         "trials": len(group),
         "formed": len(formed),
+        # formed trials whose path still existed at the last tick; None where the database
+        # predates the column (a formed path can break for good after formation)
+        "intact": (None if any(r.get("path_intact") is None for r in formed)
+                   else sum(bool(r["path_intact"]) for r in formed)),
         "time": median(r["formation_tick"] for r in formed),
         "path_m": median(r["path_length_m"] for r in formed),
         "path_ratio": median(r["path_ratio"] for r in formed),
@@ -151,6 +159,8 @@ def table_iii(rows: list[dict], plan) -> list[dict]:
                 "success_baseline": (b["formed"], b["trials"]),
                 "success_treatment": (t["formed"], t["trials"]),
                 "ratio_baseline": b["path_ratio"], "ratio_treatment": t["path_ratio"],
+                "intact_baseline": (b["intact"], b["formed"]),
+                "intact_treatment": (t["intact"], t["formed"]),
             })
     return out
 
@@ -213,11 +223,13 @@ def render_tables(rows: list[dict], plan) -> str:
                   f"Subgoal = `{b}`, Subgoal + TA = `{t}`. Times: median formation tick "
                   "(0.1 s) over formed trials; paths: median length (m) over formed trials; "
                   "resource reduction: 1 − median active robot-seconds with TA / without "
-                  "(formed trials; and all trials); path/geo: path length / geodesic.", ""]
+                  "(formed trials; and all trials); path/geo: path length / geodesic; intact: "
+                  "formed trials whose path still existed at the end (the others' length is "
+                  "their last intact path's).", ""]
         head = ["arena", "robots", "time subgoal", "time subgoal+TA", "path A* (m)",
                 "path subgoal (m)", "path subgoal+TA (m)", "resource reduction (%)",
                 "reduction, all trials (%)", "success subgoal", "success subgoal+TA",
-                "path/geo subgoal", "path/geo subgoal+TA"]
+                "path/geo subgoal", "path/geo subgoal+TA", "intact subgoal", "intact subgoal+TA"]
         body = []
         for c in table_iii(rows, plan):
             body.append([c["arena"], str(c["robots"]), _fmt(c["time_baseline"], 0),
@@ -225,7 +237,8 @@ def render_tables(rows: list[dict], plan) -> str:
                          _fmt(c["path_baseline_m"], 3), _fmt(c["path_treatment_m"], 3),
                          _fmt(c["reduction"], pct=True), _fmt(c["reduction_all"], pct=True),
                          _rate(*c["success_baseline"]), _rate(*c["success_treatment"]),
-                         _fmt(c["ratio_baseline"], 3), _fmt(c["ratio_treatment"], 3)])
+                         _fmt(c["ratio_baseline"], 3), _fmt(c["ratio_treatment"], 3),
+                         _intact(*c["intact_baseline"]), _intact(*c["intact_treatment"])])
         parts.append(markdown(head, body))
 
         n = comparison_robots(plan)

@@ -242,7 +242,7 @@ def fake_trial(behavior, arena, robots, seed, max_ticks, params=None, failures=N
     return {"behavior": Path(behavior).stem, "arena": arena, "robots": robots, "seed": seed,
             "ticks": tick + hold_ticks if formed else max_ticks, "formed": formed,
             "formation_tick": tick if formed else None, "path_length_m": length if formed else None,
-            "path_intact": formed, "path": path if formed else [], "active_robot_seconds": (300.0 if ta else 900.0) + seed % 11,
+            "path_intact": formed and seed % 3 != 1, "path": path if formed else [], "active_robot_seconds": (300.0 if ta else 900.0) + seed % 11,
             "engaged_robots": 5, "state_counts": {"Exploring": robots}, "transition_counts": {"a": 1},
             "wall_seconds": 0.0, "sources_sha256": ex._sources_digest(shas), "version": "test"}
 
@@ -277,6 +277,7 @@ def test_table_iii_and_figures(tmp_path):
                   / statistics.median(r["active_robot_seconds"] for r in fb))
     assert cell["reduction"] == pytest.approx(expect)
     assert cell["success_baseline"] == (len(fb), 5)
+    assert cell["intact_treatment"] == (sum(r["path_intact"] for r in ft), len(ft))
     assert cell["ratio_baseline"] == pytest.approx(statistics.median(
         r["path_length_m"] / r["geodesic_m"] for r in fb), abs=1e-6)
     med = report.median_trial(fb)
@@ -289,6 +290,7 @@ def test_table_iii_and_figures(tmp_path):
                     "## The paper's summary statements", "## Every behaviour, per cell"):
         assert heading in table
     assert "| 4 | obstacle1 |" in table and "| 9754 |" in table and "| 52.5 |" in table
+    assert "intact subgoal+TA" in table and f"| {cell['intact_treatment'][0]}/{len(ft)} |" in table
     s = report.paper_statements(rows, plan)
     assert s["ta_faster"] == 1.0 and s["ta_shorter_than_baseline"] == 1.0  # by construction
     assert not math.isnan(s["mean_reduction"])
