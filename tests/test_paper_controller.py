@@ -15,6 +15,12 @@ TA = "behaviors/subgoal_task_allocation.fsm"
 SUBGOAL = "behaviors/subgoal.fsm"
 
 
+def _rewrote(run, *fields):
+    """Fields written by a test rather than by an action: have the run encode them again."""
+    for name in fields:
+        run.versions[name] = run.versions.get(name, 0) + 1
+
+
 def _swarm(behavior, n, seed, params=None, positions=None, headings=None):
     """A behaviour's program running in open1 for ``n`` robots: (program, world, run, percepts
     of tick 0), stepped by hand as ``runtime.simulate`` does."""
@@ -150,8 +156,7 @@ class Chain:
             run.vars["my_hops"][k] = run.fields["hops"][k] = k + 1
             run.fields["formed"][k] = formed
         run.vars["explore_budget"][chain:] = 100.0  # the others explore for 100 s
-        for name in ("hops", "robot_id", "formed"):  # written here, not by an action: encode again
-            run.versions[name] = run.versions.get(name, 0) + 1
+        _rewrote(run, "hops", "robot_id", "formed")
         leds = np.full(n, palette.OFF)  # what the camera sees this first tick: the chain's colours
         leds[:chain] = palette.COLOUR_INDEX["red_yellow" if formed else "red"]
         self.percepts = self.world.sense(leds, run.payload())
@@ -236,7 +241,7 @@ def test_a_deciding_robot_that_lost_patience_rests_without_relaying_a_terminatio
     run.entered_tick[:] = [run.tick - 1000, run.tick - 1000, run.tick]
     run.vars["rest_for"][2] = 1e5
     run.fields["terminate"][2] = True
-    run.versions["terminate"] = run.versions.get("terminate", 0) + 1  # written here: encode it
+    _rewrote(run, "terminate")
     percepts = world.sense(np.full(n, palette.OFF), run.payload())
     run.step(percepts, world.alive)
     labels = program.labels
