@@ -74,6 +74,10 @@ PRIMITIVES: dict[str, Primitive] = {
         # --- ground, light, proximity ----------------------------------------------------------
         _p("on_nest", "query", [], "bool", "The ground sensor sees the nest region under the robot."),
         _p("light", "query", [], "number", "Total light intensity over the light sensor's 24 readings."),
+        _p("position.x", "query", [], "length",
+           "The robot's x coordinate in the arena (positioning sensor; metres from the left wall)."),
+        _p("position.y", "query", [], "length",
+           "The robot's y coordinate in the arena (positioning sensor; metres from the bottom wall)."),
         _p("obstacle_near", "query", [WITHIN], "bool",
            "A proximity ray (24 rays, 10 cm) sees an obstacle or robot closer than `within`."),
         # --- omnidirectional camera (LED blobs and the goal / nest landmarks) --------------------
@@ -136,6 +140,9 @@ PRIMITIVES: dict[str, Primitive] = {
            "Along the obstacle the proximity rays see: away from it turned 90 degrees to the left "
            "(side > 0) or right (side < 0); zero when clear. Added to a potential field, it lets a "
            "robot round an obstacle instead of stopping against it."),
+        _p("go_to", "motion", [("x", "length"), ("y", "length")], "vector",
+           "Toward the arena point (x, y), by the positioning sensor; zero at it. With a point the "
+           "robot stored (`position.x`, `position.y`), it takes the robot back to where it was."),
         _p("forward", "motion", [], "vector", "Straight ahead (unit vector)."),
         _p("hold", "motion", [], "vector", "Stay in place (zero vector)."),
     ]

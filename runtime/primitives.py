@@ -214,6 +214,16 @@ def _light_sum(ctx: Context) -> np.ndarray:
     return ctx.percepts.light.sum(axis=1)
 
 
+@_impl("position.x")
+def position_x(ctx: Context) -> np.ndarray:
+    return ctx.percepts.position[:, 0].copy()
+
+
+@_impl("position.y")
+def position_y(ctx: Context) -> np.ndarray:
+    return ctx.percepts.position[:, 1].copy()
+
+
 @_impl("obstacle_near")
 def obstacle_near(ctx: Context, within=None) -> np.ndarray:
     readings = ctx.percepts.proximity
@@ -543,6 +553,12 @@ def midway_senders(ctx: Context, a, b) -> np.ndarray:
     out = _normalised(0.5 * (pa + pb), ctx.arrival)
     out[~(fa & fb)] = 0.0
     return out
+
+
+@_impl("go_to")
+def go_to(ctx: Context, x, y) -> np.ndarray:
+    points = np.stack(np.broadcast_arrays(np.asarray(x, np.float64), np.asarray(y, np.float64)), axis=-1)
+    return pose_targets(ctx, points)
 
 
 @_impl("forward")

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import shapely
 
 from fsmlang import palette
 from fsmlang.builder import load
@@ -21,11 +22,11 @@ def _rewrote(run, *fields):
         run.versions[name] = run.versions.get(name, 0) + 1
 
 
-def _swarm(behavior, n, seed, params=None, positions=None, headings=None):
-    """A behaviour's program running in open1 for ``n`` robots: (program, world, run, percepts
-    of tick 0), stepped by hand as ``runtime.simulate`` does."""
+def _swarm(behavior, n, seed, params=None, positions=None, headings=None, arena="open1"):
+    """A behaviour's program running in ``arena`` for ``n`` robots: (program, world, run,
+    percepts of tick 0), stepped by hand as ``runtime.simulate`` does."""
     program = Program(load(behavior).graph, params)
-    world = World(load_arena("open1"), n, seed=seed, positions=positions, headings=headings)
+    world = World(load_arena(arena), n, seed=seed, positions=positions, headings=headings)
     ctx = primitives.Context(percepts=None, tick=0, seed=seed, n=n, config=world.config)
     run = program.start(n, seed, ctx)
     return program, world, run, world.sense(np.full(n, palette.OFF), run.payload())
@@ -138,10 +139,10 @@ class Chain:
     With ``state="Optimisation2"`` the chain is a formed path whose robots have done their
     alignment pass (in that state for 100 s, sending `formed`)."""
 
-    def __init__(self, positions, chain: int, params=None, state: str = "Subgoal"):
+    def __init__(self, positions, chain: int, params=None, state: str = "Subgoal", arena: str = "open1"):
         n = len(positions)
         self.program, self.world, self.run, self.percepts = _swarm(
-            SUBGOAL, n, seed=3, params=params, positions=positions, headings=np.zeros(n))
+            SUBGOAL, n, seed=3, params=params, positions=positions, headings=np.zeros(n), arena=arena)
         self.labels = {label: i for i, label in enumerate(self.program.labels)}
         self.step()  # tick 0: every robot enters the initial state (Exploring)
         run = self.run
@@ -224,6 +225,22 @@ def test_a_formed_path_goes_on_straightening_between_its_fixed_ends():
     assert np.abs(c.world.position[:, 1] - 2.0).max() < 0.03  # taut along the line
     assert np.hypot(*(c.world.position[0] - start[0])) < 0.01  # the goal end holds
     assert np.hypot(*(c.world.position[4] - start[4])) < 0.01  # the nest end (no follower) holds
+
+
+def test_a_path_bent_round_a_corner_keeps_its_links_while_it_straightens():
+    # obstacle1: a box x 3.6-4.4 m, y 0.8-4.0 m; goal (6.6, 3.2). A formed path comes down the
+    # box's right side and passes under it; the straight line between robot 3's neighbours
+    # crosses the box, so the midpoint robot 3 heads for lies behind the corner (4.4, 0.8).
+    positions = np.array([[5.85, 2.75], [5.25, 2.2], [4.75, 1.45], [4.7, 0.5], [3.95, 0.4]])
+    c = Chain(positions, chain=5, state="Optimisation2", arena="obstacle1")
+    start = c.world.position.copy()
+    box = shapely.box(3.6, 0.8, 4.4, 4.0)
+    c.step(600)
+    assert c.states() == ["Optimisation2"] * 5
+    assert np.hypot(*(c.world.position[3] - start[3])) > 0.05  # robot 3 did move toward the corner
+    for k in range(1, 5):  # and every link of the chain is whole at the end
+        link = shapely.LineString([c.world.position[k], c.world.position[k - 1]])
+        assert not link.intersects(box) and link.length < 1.0, k
 
 
 def test_a_deciding_robot_that_lost_patience_rests_without_relaying_a_termination():

@@ -58,7 +58,7 @@ def test_every_primitive_runs_on_empty_percepts():
     ctx = ctx_for(p)
     values = {"target": bit(RED), "a": 1.0, "b": 2.0, "x": 1.5, "p": 0.5, "low": 0.0, "high": 1.0,
               "where": np.zeros(0, bool), "field": np.zeros(0), "distance": 0.5,
-              "spread": 0.1, "within": 0.5, "side": 1.0}
+              "spread": 0.1, "within": 0.5, "side": 1.0, "y": 0.5}
     for name, prim in PRIMITIVES.items():
         args = {a.name: values[a.name] for a in prim.args}
         if name == "align":
@@ -329,6 +329,24 @@ def test_midway_between_senders():
     at = Percepts.build(1, messages=[(0, 1, 1.0, 0.0, [1, 0, 0]), (0, 2, 1.0, math.pi, [2, 0, 0])])
     f = at.msg_data[:, 0]
     assert call("midway_senders", ctx_for(at), a=f == 1, b=f == 2)[0] == pytest.approx([0.0, 0.0])
+
+
+def test_position_and_go_to():
+    # robot 0 at (1, 2) facing +y, robot 1 at (3, 1) facing -x, robot 2 at (0.5, 0.5) facing +x
+    p = Percepts.build(3, position=[[1.0, 2.0], [3.0, 1.0], [0.5, 0.5]], heading=[math.pi / 2, math.pi, 0.0])
+    ctx = ctx_for(p)
+    assert list(call("position.x", ctx)) == [1.0, 3.0, 0.5]
+    assert list(call("position.y", ctx)) == [2.0, 1.0, 0.5]
+    # toward (2, 2): for robot 0 the point is 1 m along world +x, to its right (robot frame -y);
+    # for robot 1 it is at (-1, 1) in the world, ahead and to the right; robot 2 is 1.5 m short
+    v = call("go_to", ctx, x=2.0, y=2.0)
+    assert v[0] == pytest.approx([0.0, -1.0], abs=1e-12)
+    assert v[1] == pytest.approx([math.sqrt(0.5), -math.sqrt(0.5)])
+    assert v[2] == pytest.approx([math.cos(math.pi / 4), math.sin(math.pi / 4)])
+    # per-robot points (stored variables): each robot back to where it was is zero
+    back = call("go_to", ctx, x=np.array([1.0, 3.0, 0.5]), y=np.array([2.0, 1.0, 0.504]))
+    assert back == pytest.approx(np.zeros((3, 2)))
+
 
 # --------------------------------------------------------------------------- rng
 
