@@ -338,7 +338,8 @@ def test_position_and_go_to():
     assert list(call("position.x", ctx)) == [1.0, 3.0, 0.5]
     assert list(call("position.y", ctx)) == [2.0, 1.0, 0.5]
     # toward (2, 2): for robot 0 the point is 1 m along world +x, to its right (robot frame -y);
-    # for robot 1 it is at (-1, 1) in the world, ahead and to the right; robot 2 is 1.5 m short
+    # for robot 1 it is at (-1, 1) in the world, ahead and to the right; for robot 2 (facing +x)
+    # at (1.5, 1.5), ahead and 45 degrees to the left
     v = call("go_to", ctx, x=2.0, y=2.0)
     assert v[0] == pytest.approx([0.0, -1.0], abs=1e-12)
     assert v[1] == pytest.approx([math.sqrt(0.5), -math.sqrt(0.5)])
