@@ -94,7 +94,7 @@ def cmd_graph(args) -> int:
         return _write(args.output, text)
     try:
         data = dot.render(text, fmt)
-    except dot.GraphvizMissing as err:
+    except dot.GraphvizError as err:
         fallback = Path(args.output).with_suffix(".dot") if args.output else None
         if fallback:
             fallback.write_text(text)

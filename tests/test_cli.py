@@ -294,6 +294,21 @@ def test_graph_without_graphviz(capsys, tmp_path, monkeypatch):
     assert str(fallback) in err
 
 
+def test_graph_when_graphviz_times_out(capsys, tmp_path, monkeypatch):
+    monkeypatch.setattr(shutil, "which", lambda name, *a, **k: "/usr/bin/dot")
+
+    def slow(cmd, **kw):
+        raise subprocess.TimeoutExpired(cmd, kw.get("timeout"))
+
+    monkeypatch.setattr(subprocess, "run", slow)
+    png = tmp_path / "out.png"
+    code, _, err = run(capsys, "graph", TA, "-o", str(png))
+    assert code == 1, err
+    assert "did not finish within 60 s" in err and "internal error" not in err
+    assert not png.exists()
+    assert (tmp_path / "out.dot").read_text().startswith('digraph "subgoal_task_allocation"')
+
+
 def test_graph_of_a_bad_file(capsys, tmp_path):
     code, out, err = run(capsys, "graph", BAD, "-o", str(tmp_path / "x.svg"))
     assert code == 1 and "E200" in err and not (tmp_path / "x.svg").exists()

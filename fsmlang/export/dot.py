@@ -66,7 +66,15 @@ def to_dot(graph: m.StateGraph, guards: bool = False) -> str:
     return "\n".join(lines) + "\n"
 
 
-class GraphvizMissing(RuntimeError):
+DOT_TIMEOUT = 60
+"""Seconds Graphviz's ``dot`` may take for one picture."""
+
+
+class GraphvizError(RuntimeError):
+    """Graphviz could not draw the picture (the DOT text itself is fine)."""
+
+
+class GraphvizMissing(GraphvizError):
     pass
 
 
@@ -76,7 +84,14 @@ def render(dot_text: str, fmt: str) -> bytes:
     if exe is None:
         raise GraphvizMissing("Graphviz's `dot` is not installed: `apt-get install graphviz` "
                               "(Debian/Ubuntu), `brew install graphviz` (macOS) or `conda install graphviz`")
-    done = subprocess.run([exe, f"-T{fmt}"], input=dot_text.encode(), capture_output=True, timeout=60)
+    try:
+        done = subprocess.run([exe, f"-T{fmt}"], input=dot_text.encode(), capture_output=True,
+                              timeout=DOT_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        raise GraphvizError(f"Graphviz's `dot` ({exe}) did not finish within {DOT_TIMEOUT} s "
+                            "(a very large graph, or a busy machine): run it on the DOT yourself, "
+                            f"`dot -T{fmt} FILE.dot -o FILE.{fmt}`") from None
     if done.returncode != 0:
-        raise RuntimeError(done.stderr.decode(errors="replace").strip())
+        raise GraphvizError(f"Graphviz's `dot` ({exe}) failed: "
+                            + (done.stderr.decode(errors="replace").strip() or f"exit {done.returncode}"))
     return done.stdout
