@@ -71,18 +71,15 @@ DOT_TIMEOUT = 60
 
 
 class GraphvizError(RuntimeError):
-    """Graphviz could not draw the picture (the DOT text itself is fine)."""
-
-
-class GraphvizMissing(GraphvizError):
-    pass
+    """Graphviz could not draw the picture: not installed, too slow or failed (the DOT text
+    itself is fine)."""
 
 
 def render(dot_text: str, fmt: str) -> bytes:
     """Run Graphviz's ``dot`` to make SVG or PNG."""
     exe = shutil.which("dot")
     if exe is None:
-        raise GraphvizMissing("Graphviz's `dot` is not installed: `apt-get install graphviz` "
+        raise GraphvizError("Graphviz's `dot` is not installed: `apt-get install graphviz` "
                               "(Debian/Ubuntu), `brew install graphviz` (macOS) or `conda install graphviz`")
     try:
         done = subprocess.run([exe, f"-T{fmt}"], input=dot_text.encode(), capture_output=True,
