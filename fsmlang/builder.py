@@ -293,7 +293,7 @@ class Builder:
         if not 1 <= msg.size <= MAX_MESSAGE_BYTES:
             self.error("E503", f"a message of {msg.size} bytes", msg.size_span,
                        f"the range-and-bearing payload is 1 to {MAX_MESSAGE_BYTES} bytes (ARGoS: 10)")
-        owner: dict[int, str] = {}
+        owner: dict[tuple[int, int], str] = {}  # (byte, bit): the field that holds it
         fields = []
         for f in msg.fields:
             size = FIELD_SIZES[f.encoding]
@@ -313,16 +313,28 @@ class Builder:
                 self.error("E501", f"`{f.name}` covers bytes {f.offset}..{f.offset + size - 1} "
                                    f"of a {msg.size}-byte message", f.span,
                            f"use offsets 0..{msg.size - size} or enlarge the layout")
-            for byte in range(f.offset, f.offset + size):
-                if byte in owner:
-                    self.error("E500", f"`{f.name}` overlaps `{owner[byte]}` at byte {byte}", f.span,
-                               "give each field its own bytes (a u16 takes two)")
-                    break
-            for byte in range(f.offset, f.offset + size):
-                owner.setdefault(byte, f.name)
+            bits = range(8)  # a field holds whole bytes, a flag with `bit N` one bit
+            if f.bit is not None and f.encoding != "flag":
+                self.error("E506", f"`{f.name}` is a {f.encoding}: only a flag fits in one bit",
+                           f.bit_span or f.span, "drop `bit N`, or make the field a flag")
+                bits = ()
+            elif f.bit is not None and not 0 <= f.bit <= 7:
+                self.error("E506", f"`{f.name}` at bit {f.bit}: a byte has bits 0 to 7",
+                           f.bit_span or f.span, "bit 0 is the lowest, 7 the highest")
+                bits = ()
+            elif f.bit is not None:
+                bits = (f.bit,)
+            taken = [(byte, b) for byte in range(f.offset, f.offset + size) for b in bits]
+            clash = next((k for k in taken if k in owner), None)
+            if clash:
+                where = f"byte {clash[0]}" + (f" bit {clash[1]}" if f.bit is not None else "")
+                self.error("E500", f"`{f.name}` overlaps `{owner[clash]}` at {where}", f.span,
+                           "give each field its own bytes (a u16 takes two), or flags their own bits")
+            for k in taken:
+                owner.setdefault(k, f.name)
             if f.name in self.fields or self.usage.spans.get(f.name) is not f.name_span:
                 continue
-            built = m.MessageField(name=f.name, encoding=f.encoding, offset=f.offset, size=size,
+            built = m.MessageField(name=f.name, encoding=f.encoding, offset=f.offset, size=size, bit=f.bit,
                                    type=type_.name, scale=scale, members=f.members, doc=f.doc,
                                    location=location(f.name_span))
             self.fields[f.name] = built

@@ -80,6 +80,11 @@ PRIMITIVES: dict[str, Primitive] = {
            "The robot's y coordinate in the arena (positioning sensor; metres from the bottom wall)."),
         _p("obstacle_near", "query", [WITHIN], "bool",
            "A proximity ray (24 rays, 10 cm) sees an obstacle or robot closer than `within`."),
+        _p("light_lean", "query", [], "number",
+           "Which way the light's field leans along the obstacle the proximity rays see (robots "
+           "excluded), as a side of `toward_light_around`: +1 along it with the obstacle on the "
+           "robot's left, -1 on its right (the side `toward_light_around(0)` takes when it meets "
+           "the obstacle there); 0 where the rays see none."),
         # --- omnidirectional camera (LED blobs and the goal / nest landmarks) --------------------
         _p("camera.sees", "query", [("target", "target"), WITHIN], "bool",
            "The camera sees a blob of `target` (colours and/or landmarks) within the distance."),

@@ -69,6 +69,7 @@ _TABLE = [
     ("E503", "error", "invalid message layout size"),
     ("W504", "warning", "message field written but never read"),
     ("W505", "warning", "message field read but never written"),
+    ("E506", "error", "invalid bit position"),
     # unused and look-alike
     ("W600", "warning", "unused parameter"),
     ("W601", "warning", "unused variable"),

@@ -124,6 +124,7 @@ class MessageField(Node):
     encoding: Literal["u8", "u16", "flag", "enum"]
     offset: int  # first byte
     size: int  # bytes: 1 or 2 (u16 is big-endian: high byte at `offset`)
+    bit: int | None = None  # a flag in one bit of its byte (0 the lowest); None: the whole byte
     type: str  # the value's type: number, bool, or the quantity of its unit
     scale: float = 1.0  # SI value of one count (a u16 in ticks: 0.1 s)
     members: tuple[str, ...] = ()  # enum member names, valued 0, 1, ...

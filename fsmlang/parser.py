@@ -232,8 +232,13 @@ class _Build(Transformer_NonRecursive):
         if rest and rest[0].type == "UNIT_NAME":
             unit = rest.pop(0).value[2:].strip()
         offset = int(rest.pop(0))
+        bit, bit_span = rest.pop(0) if rest and isinstance(rest[0], tuple) else (None, None)
         doc = _unquote(rest[0]) if rest else ""
-        return s.FieldDecl(str(name), encoding, members, unit, offset, doc, self._span(meta), self._tok(name))
+        return s.FieldDecl(str(name), encoding, members, unit, offset, bit, doc, self._span(meta),
+                           self._tok(name), bit_span)
+
+    def bit(self, meta, c):
+        return int(c[0]), self._tok(c[0])
 
     def enc_u8(self, meta, c):
         return ("u8", ())

@@ -155,9 +155,11 @@ class FieldDecl:
     members: tuple[str, ...]
     unit: str  # "" when the field holds a plain number
     offset: int
+    bit: int | None  # a flag packed in one bit of its byte (0 the lowest); None: the whole byte
     doc: str
     span: Span
     name_span: Span
+    bit_span: Span | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -377,7 +377,7 @@ class Run:
             byte = self.percepts.msg_byte
             column = byte(f.offset)
             if f.encoding == "flag":
-                self._received[name] = column != 0
+                self._received[name] = (column if f.bit is None else column & (1 << f.bit)) != 0
             elif f.encoding == "u16":
                 self._received[name] = (column * 256.0 + byte(f.offset + 1)) * f.scale
             else:
@@ -401,6 +401,9 @@ class Run:
             if f.encoding == "u16":
                 self._payload[:, f.offset] = counts >> 8
                 self._payload[:, f.offset + 1] = counts & 0xFF
+            elif f.bit is not None:  # a flag sharing its byte: only its bit changes
+                column = self._payload[:, f.offset] & ~np.uint8(1 << f.bit)
+                self._payload[:, f.offset] = column | (counts << f.bit).astype(np.uint8)
             else:
                 self._payload[:, f.offset] = counts
         return self._payload.copy()

@@ -453,6 +453,17 @@ def _around_light(ctx: Context, sign: float, side, stream: int) -> np.ndarray:
         LOST_TICKS, _TURN_X, _TURN_Y)
 
 
+@_impl("light_lean")
+def light_lean(ctx: Context) -> np.ndarray:
+    """+1 or -1: the side toward which the light's field leans along the obstacle the proximity
+    rays see (robots excluded), the side ``toward_light_around(0)`` follows when it meets the
+    obstacle there (the kernel's sign, ``kernels.around_light``); 0 where they see none."""
+    acc = _ray_sum(_static_proximity(ctx))
+    f = _light_vector(ctx)
+    lean = np.where(acc[:, 1] * f[:, 0] - acc[:, 0] * f[:, 1] >= 0.0, 1.0, -1.0)
+    return np.where(np.hypot(acc[:, 0], acc[:, 1]) > 0.0, lean, 0.0)
+
+
 @_impl("toward_light_around")
 def toward_light_around(ctx: Context, side, stream: int = 0) -> np.ndarray:
     return _around_light(ctx, 1.0, side, stream)

@@ -151,6 +151,41 @@ def test_received_fields_decode_and_predicates_see_the_receiver():
     assert run.vars["heard"].tolist() == [7.5, 0.0]  # only robot 0's sender has id receiver+1
 
 
+def test_flags_in_bits_share_a_byte_and_decode_alone():
+    prog = program("""
+        message Data[2] {
+          low:  flag @ 0 bit 0
+          high: flag @ 0 bit 7
+          mid:  flag @ 0 bit 3
+          n:    u8 @ 1
+        }
+        var heard_low: bool = false
+        var heard_high: bool = false
+        var heard_mid: bool = false
+        state A initial {
+          led black
+          on tick {
+            low = id == 0; high = id >= 1 and time < 0.05s; mid = id == 2; n = 200
+            heard_low = received.any(low); heard_high = received.any(high); heard_mid = received.any(mid)
+          }
+        }
+        transition t: A -> A when received.any(n > 0)
+    """)
+    run = start(prog, 3)
+    run.step(quiet(3), ALIVE)
+    out = run.payload()
+    assert out[:, 0].tolist() == [0b00000001, 0b10000000, 0b10001000]
+    assert out[:, 1].tolist() == [200, 200, 200]
+    # robot 0 hears a byte with bits 7 and 3 set; robot 1 one with bit 0 only
+    msgs = [(0, 2, 0.5, 0.0, [0b10001000, 1]), (1, 0, 0.5, 0.0, [0b00000001, 1])]
+    run.step(quiet(3, messages=msgs), ALIVE)
+    # `high` turned off (the second tick) clears its bit only
+    assert run.payload()[:, 0].tolist() == [0b00000001, 0, 0b00001000]
+    assert run.vars["heard_low"].tolist() == [False, True, False]
+    assert run.vars["heard_high"].tolist() == [True, False, False]
+    assert run.vars["heard_mid"].tolist() == [True, False, False]
+
+
 def test_conditional_led_and_failed_robots_stay_dark():
     prog = program("""
         state A initial { led if id == 0 then red else blue  move forward }

@@ -64,6 +64,25 @@ def test_side_zero_follows_the_way_the_field_leans_and_keeps_it():
         [0.0, -1.0], abs=1e-12)
 
 
+def test_light_lean_names_the_side_that_side_zero_follows():
+    lean_left = np.zeros((1, 24))
+    lean_left[0, [0, 1]] = 0.5  # the light 15 deg to the left of the wall ahead
+    lean_right = np.zeros((1, 24))
+    lean_right[0, [22, 23]] = 0.5
+    wall_left = np.zeros((1, 24))
+    wall_left[0, [5, 6]] = 1.0  # a wall at 90 deg, the light straight ahead along it
+    lean = IMPLEMENTATIONS["light_lean"]
+    # it leans left: the robot turns left, the wall on its right (side -1)
+    assert lean(_ctx(0, WALL_AHEAD, lean_left)).tolist() == [-1.0]
+    assert lean(_ctx(0, WALL_AHEAD, lean_right)).tolist() == [1.0]
+    assert lean(_ctx(0, np.zeros((1, 24)), lean_left)).tolist() == [0.0]  # no obstacle seen
+    assert lean(_ctx(0, wall_left, LIGHT_AHEAD)).tolist() == [1.0]  # ahead, wall on the left
+    for light in (lean_left, lean_right):
+        side = lean(_ctx(0, WALL_AHEAD, light))
+        assert _around(_ctx(0, WALL_AHEAD, light), side=side[0])[0] == pytest.approx(
+            _around(_ctx(0, WALL_AHEAD, light), side=0.0)[0])
+
+
 def test_a_robot_in_the_way_is_not_a_boundary():
     # The same readings, but a robot 20 cm straight ahead explains them (range-and-bearing).
     def two(neighbour_at):
