@@ -508,7 +508,7 @@ def _slot(r, rr, n_buckets, scale):
 
 @_threaded(0, PARALLEL_MIN_PAIRS)
 def pair_csr(pairs, dist, ang, flags, bit_ij, bit_ji, drop, noise, x_recv, x_send, x_dist,
-             x_ang, n, heading, n_buckets, limit):
+             x_ang, n, heading, n_buckets, limit, buf):
     """Directed entries grouped by receiver and sorted by (range, sender) within each.
 
     From each unordered pair ``k = (i, j)``: ``i <- j`` when ``flags[k] & bit_ij`` and
@@ -521,16 +521,18 @@ def pair_csr(pairs, dist, ang, flags, bit_ij, bit_ji, drop, noise, x_recv, x_sen
     A counting sort by (receiver, range bucket) -- ``n_buckets`` buckets of ``limit /
     n_buckets`` -- places the entries in pair order (the cell list's, which keeps the writes
     local), leaving an insertion sort little to do. Returns ``start (n+1)``, ``receiver``,
-    ``sender`` (int32), ``range`` and ``bearing`` (receiver's frame, (-pi, pi])."""
+    ``sender`` (int32), ``range`` and ``bearing`` (receiver's frame, (-pi, pi]): views of the
+    arrays ``buf`` (:meth:`CsrBuffers.get`) lends, which must be large enough."""
     p_total = pairs.shape[0]
     use_drop = drop.shape[0] > 0
     use_noise = noise.shape[0] > 0
     with_angles = ang.shape[0] > 0
     nb = n * n_buckets
     scale = n_buckets / limit
-    cnt = np.zeros(nb + 1, dtype=np.int64)
+    cnt = buf[0][:nb + 1]
+    cnt[:] = 0
     # each directed entry's (receiver, bucket) slot, -1 for none: counted here, filled below
-    slot = np.empty(2 * p_total, dtype=np.int32)
+    slot = buf[1][:2 * p_total]
     for k in range(p_total):
         f = flags[k]
         q = -1
@@ -549,13 +551,13 @@ def pair_csr(pairs, dist, ang, flags, bit_ij, bit_ji, drop, noise, x_recv, x_sen
     for q in range(nb):
         cnt[q + 1] += cnt[q]
     m = cnt[nb]
-    start = np.empty(n + 1, dtype=np.int64)
+    start = buf[2][:n + 1]
     for r in range(n):
         start[r] = cnt[r * n_buckets]
     start[n] = m
-    o_send = np.empty(m, dtype=np.int32)
-    o_range = np.empty(m, dtype=np.float64)
-    o_ang = np.empty(m if with_angles else 0, dtype=np.float64)
+    o_send = buf[4][:m]
+    o_range = buf[5][:m]
+    o_ang = buf[6][:m if with_angles else 0]
     for k in range(p_total):
         q = slot[2 * k]
         if q >= 0:
@@ -583,7 +585,7 @@ def pair_csr(pairs, dist, ang, flags, bit_ij, bit_ji, drop, noise, x_recv, x_sen
         o_range[p] = x_dist[k]
         if with_angles:
             o_ang[p] = x_ang[k]
-    o_recv = np.empty(m, dtype=np.int32)
+    o_recv = buf[3][:m]
     for r in prange(n):
         a, b = start[r], start[r + 1]
         if b - a > 1:
@@ -724,6 +726,30 @@ def _find(rng_, snd, a, b, r, s):
         else:
             hi = mid
     return lo if lo < b and rng_[lo] == r and snd[lo] == s else -1
+
+
+class CsrBuffers:
+    """The arrays :func:`pair_csr` counts in and writes to, kept from tick to tick and grown
+    by a quarter when too small. Fresh arrays cost a page fault per 4 KiB page every tick
+    (about 4,600 a tick at 10,000 robots). Two sets alternate (``get`` hands out the other one
+    each call): one tick's percepts still hold the views of the last."""
+
+    _DTYPES = (np.int64, np.int32, np.int64, np.int32, np.int32, np.float64, np.float64)
+
+    def __init__(self):
+        self._sets = [[np.zeros(0, dt) for dt in self._DTYPES] for _ in range(2)]
+        self._next = 0
+
+    def get(self, n: int, n_buckets: int, pairs: int, extra: int, with_angles: bool) -> tuple:
+        """Arrays for ``pairs`` unordered pairs and ``extra`` extra entries to ``n`` receivers."""
+        arrays = self._sets[self._next]
+        self._next ^= 1
+        m = 2 * pairs + extra
+        need = (n * n_buckets + 1, 2 * pairs, n + 1, m, m, m, m if with_angles else 0)
+        for k, size in enumerate(need):
+            if len(arrays[k]) < size:
+                arrays[k] = np.empty(size + size // 4, self._DTYPES[k])
+        return tuple(arrays)
 
 
 def buckets_for(entries: int, n: int) -> int:

@@ -266,6 +266,7 @@ class Sensing:
         self.landmark_colours = np.array([palette.GOAL, palette.NEST], dtype=np.int16)
         self.light_position = np.asarray(arena.light_position, dtype=np.float64)
         self.light_intensity = float(arena.light_intensity)
+        self._rab_buffers, self._camera_buffers = kernels.CsrBuffers(), kernels.CsrBuffers()
 
     def sense(self, position, heading, alive, leds, payload, tick: int,
               timings: dict[str, float] | None = None) -> Percepts:
@@ -329,10 +330,11 @@ class Sensing:
                 noise = rng.normal(self.seed, rng.STREAM_RAB_NOISE, tick, keys) * cfg.rab_noise
         rab_limit = float(cfg.rab_range) + (8.0 * cfg.rab_noise if cfg.rab_noise > 0 else 0.0)
         # no bearings here: most controllers read none (see Percepts.msg_bearing)
+        buckets = kernels.buckets_for(2 * len(pairs), n)
         m_start, m_recv, m_send, m_range, _ = kernels.pair_csr(
             pairs, d, none_f, flags, kernels.RAB_BIT, kernels.RAB_BIT, drop, noise,
-            none_i, none_i, none_f, none_f, n, hd, kernels.buckets_for(2 * len(pairs), n),
-            max(rab_limit, 1e-9))
+            none_i, none_i, none_f, none_f, n, hd, buckets, max(rab_limit, 1e-9),
+            self._rab_buffers.get(n, buckets, len(pairs), 0, False))
 
         # -- camera blobs (robots, then the landmarks as senders n, n+1) --------------------
         lm_r, lm_g = np.nonzero(lm_seen)
@@ -345,11 +347,12 @@ class Sensing:
                 x_dist, x_ang)
         else:
             cam_share = min(1.0, (cfg.camera_range / r_pair) ** 2) if r_pair > 0 else 1.0
+            buckets = kernels.buckets_for(int(2 * len(pairs) * cam_share), n)
             b_start, _, b_src, b_dist, b_angle = kernels.pair_csr(
                 pairs, d, ang, flags, kernels.SEES_IJ, kernels.SEES_JI, np.zeros(0, dtype=bool),
-                none_f, x_recv, x_send, x_dist, x_ang, n, hd,
-                kernels.buckets_for(int(2 * len(pairs) * cam_share), n),
-                max(float(cfg.camera_range), 1e-9))
+                none_f, x_recv, x_send, x_dist, x_ang, n, hd, buckets,
+                max(float(cfg.camera_range), 1e-9),
+                self._camera_buffers.get(n, buckets, len(pairs), len(x_recv), True))
         b_colour = np.concatenate([leds, self.landmark_colours])[b_src]
 
         # -- proximity, light, ground -----------------------------------------------------

@@ -371,7 +371,9 @@ def test_threaded_and_serial_kernels_agree():
     noise = rng.normal(0, 0.05, 2 * len(pairs))
     csr = (pairs, d, ang, flags, kernels.RAB_BIT, kernels.RAB_BIT, np.zeros(0, bool), noise,
            e, e, ef, ef, n, hd, 8, 3.0)
-    a, b = kernels.pair_csr.serial(*csr), kernels.pair_csr.threaded(*csr)
+    buffers = kernels.CsrBuffers()
+    a = kernels.pair_csr.serial(*csr, buffers.get(n, 8, len(pairs), 0, True))
+    b = kernels.pair_csr.threaded(*csr, buffers.get(n, 8, len(pairs), 0, True))
     assert all(x.tobytes() == y.tobytes() for x, y in zip(a, b, strict=True))
     start, recv, send, rng_, _ = a
     for i in range(n):  # sorted by (range, sender) within each receiver
@@ -380,6 +382,31 @@ def test_threaded_and_serial_kernels_agree():
     sa = SENSOR_ANGLES
     assert np.array_equal(kernels.light_kernel.serial(pos, hd, 1.0, 2.0, 3.0, False, sa),
                           kernels.light_kernel.threaded(pos, hd, 1.0, 2.0, 3.0, False, sa))
+
+
+def test_message_lists_on_reused_buffers_are_those_on_fresh_ones():
+    """pair_csr writes into buffers kept across ticks: a smaller swarm after a larger one (stale
+    bytes beyond the new sizes), and the set handed out two calls before, give fresh bits."""
+    rng = np.random.default_rng(4)
+    buffers = kernels.CsrBuffers()
+    ef = np.zeros(0)
+    results = []
+    for n in (500, 200, 300):
+        pos = rng.uniform(0, 6, (n, 2))
+        hd = rng.uniform(-math.pi, math.pi, n)
+        pairs = kernels.neighbour_pairs(pos, 3.0)
+        d, ang, flags = kernels.classify_pairs(pos, pairs, np.ones(n, bool), np.ones(n, bool), 3.0, 1.0, 0.27)
+        x_recv = np.arange(0, n, 7, dtype=np.int64)
+        csr = (pairs, d, ang, flags, kernels.SEES_IJ, kernels.SEES_JI, np.zeros(0, bool), ef,
+               x_recv, np.full(len(x_recv), n, np.int64), np.full(len(x_recv), 0.5),
+               np.zeros(len(x_recv)), n, hd, kernels.buckets_for(2 * len(pairs), n), 1.0)
+        fresh = kernels.pair_csr(*csr, kernels.CsrBuffers().get(n, csr[14], len(pairs), len(x_recv), True))
+        got = kernels.pair_csr(*csr, buffers.get(n, csr[14], len(pairs), len(x_recv), True))
+        assert all(x.tobytes() == y.tobytes() for x, y in zip(fresh, got, strict=True))
+        results.append((fresh, got))
+    # the two sets alternate: the second call's arrays were not written by the third
+    fresh, got = results[1]
+    assert all(x.tobytes() == y.tobytes() for x, y in zip(fresh, got, strict=True))
 
 
 def test_gather_column_is_numpy_indexing():
