@@ -41,7 +41,8 @@ EDGES = {
     "g": ({"Subgoal"}, "Optimisation1"),
     "h": ({"Optimisation1"}, "Optimisation2"),
     "i": ({"Resting"}, "Exploring"),
-    "j": ({"Exploring"}, "GoalFounder"),
+    # j: "during the exploration phase" (a trip, out and back: our reading of the text)
+    "j": ({"Exploring", "ReturnToNest"}, "GoalFounder"),
     "k": ({"Exploring", "ReturnToNest"}, "DecisionMaking"),
     "l": ({"DecisionMaking"}, "Resting"),
 }
