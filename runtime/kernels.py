@@ -979,6 +979,25 @@ def static_proximity(readings, rows, angle, heading, n_side):
     return out
 
 
+@numba.njit(cache=True, inline="always")
+def _lean(tx, ty, fx, fy):
+    """+1 where the field ``f`` leans along an obstacle toward ``t`` (the obstacle on the
+    robot's left: side > 0 of ``around_light``), -1 the other way."""
+    return 1.0 if ty * fx - tx * fy >= 0.0 else -1.0
+
+
+@numba.njit(cache=True)
+def light_lean(acc_x, acc_y, light_vector):
+    """Per robot: ``_lean`` along the obstacle whose static proximity ray sums are ``acc_*``,
+    for the light's field; 0 where the rays see none."""
+    n = acc_x.shape[0]
+    out = np.zeros(n, dtype=np.float64)
+    for i in range(n):
+        if acc_x[i] != 0.0 or acc_y[i] != 0.0:
+            out[i] = _lean(acc_x[i], acc_y[i], light_vector[i, 0], light_vector[i, 1])
+    return out
+
+
 @numba.njit(cache=True)
 def around_light(acc_x, acc_y, light_vector, light_sum, sign, side, fresh, update, following,
                  hit, lost, lean, blocked_cos, margin, lost_ticks, turn_x, turn_y):
@@ -1004,7 +1023,7 @@ def around_light(acc_x, acc_y, light_vector, light_sum, sign, side, fresh, updat
             if not f and blocked:
                 hit[i] = progress
                 # the left-hand boundary direction (away from it turned left) along the field
-                lean[i] = 1.0 if ty * fx - tx * fy >= 0.0 else -1.0
+                lean[i] = _lean(tx, ty, fx, fy)
                 f = True
             lost[i] = lost[i] + 1 if f and not near else 0
             better = progress > hit[i] + margin * abs(hit[i])

@@ -430,6 +430,17 @@ def _static_proximity(ctx: Context) -> np.ndarray:
     return kernels.static_proximity(p.proximity, rows, angle, p.heading, NEIGHBOUR_RAYS)
 
 
+def _static_sums(ctx: Context) -> tuple[np.ndarray, np.ndarray]:
+    """The static proximity's ray sums (x, y), computed once a tick for the Bug navigation's
+    call sites and ``light_lean``."""
+    return _per_percepts(ctx, "static_sums", _ray_sums_of_static)
+
+
+def _ray_sums_of_static(ctx: Context) -> tuple[np.ndarray, np.ndarray]:
+    static = _static_proximity(ctx)
+    return static @ _COS, static @ _SIN
+
+
 # The heading toward the boundary's side when it is lost: x and y for side < 0, side > 0.
 _TURN_X, _TURN_Y = (np.ascontiguousarray(c) for c in _unit(np.array([-AROUND_TURN, AROUND_TURN])).T)
 
@@ -441,13 +452,12 @@ def _around_light(ctx: Context, sign: float, side, stream: int) -> np.ndarray:
         st = {"following": np.zeros(ctx.n, bool), "hit": np.zeros(ctx.n),
               "lost": np.zeros(ctx.n, np.int64), "lean": np.ones(ctx.n), "tick": -1}
         ctx.state[key] = st
-    static = _static_proximity(ctx)
     update = st["tick"] != ctx.tick  # the boundary-following state moves on once per tick
     st["tick"] = ctx.tick
     side = np.ascontiguousarray(_per_robot(side, ctx.n))
     light_sum = _per_percepts(ctx, "light_sum", _light_sum)
     return kernels.around_light(
-        static @ _COS, static @ _SIN, _light_vector(ctx), light_sum, float(sign), side,
+        *_static_sums(ctx), _light_vector(ctx), light_sum, float(sign), side,
         ctx.ticks_in_state > 0,  # a new state starts afresh
         update, st["following"], st["hit"], st["lost"], st["lean"], AROUND_BLOCKED, AROUND_MARGIN,
         LOST_TICKS, _TURN_X, _TURN_Y)
@@ -458,10 +468,7 @@ def light_lean(ctx: Context) -> np.ndarray:
     """+1 or -1: the side toward which the light's field leans along the obstacle the proximity
     rays see (robots excluded), the side ``toward_light_around(0)`` follows when it meets the
     obstacle there (the kernel's sign, ``kernels.around_light``); 0 where they see none."""
-    acc = _ray_sum(_static_proximity(ctx))
-    f = _light_vector(ctx)
-    lean = np.where(acc[:, 1] * f[:, 0] - acc[:, 0] * f[:, 1] >= 0.0, 1.0, -1.0)
-    return np.where(np.hypot(acc[:, 0], acc[:, 1]) > 0.0, lean, 0.0)
+    return kernels.light_lean(*_static_sums(ctx), _light_vector(ctx))
 
 
 @_impl("toward_light_around")

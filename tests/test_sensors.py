@@ -397,11 +397,13 @@ def test_message_lists_on_reused_buffers_are_those_on_fresh_ones():
         pairs = kernels.neighbour_pairs(pos, 3.0)
         d, ang, flags = kernels.classify_pairs(pos, pairs, np.ones(n, bool), np.ones(n, bool), 3.0, 1.0, 0.27)
         x_recv = np.arange(0, n, 7, dtype=np.int64)
+        buckets = kernels.buckets_for(2 * len(pairs), n)
         csr = (pairs, d, ang, flags, kernels.SEES_IJ, kernels.SEES_JI, np.zeros(0, bool), ef,
                x_recv, np.full(len(x_recv), n, np.int64), np.full(len(x_recv), 0.5),
-               np.zeros(len(x_recv)), n, hd, kernels.buckets_for(2 * len(pairs), n), 1.0)
-        fresh = kernels.pair_csr(*csr, kernels.CsrBuffers().get(n, csr[14], len(pairs), len(x_recv), True))
-        got = kernels.pair_csr(*csr, buffers.get(n, csr[14], len(pairs), len(x_recv), True))
+               np.zeros(len(x_recv)), n, hd, buckets, 1.0)
+        sizes = (n, buckets, len(pairs), len(x_recv), True)
+        fresh = kernels.pair_csr(*csr, kernels.CsrBuffers().get(*sizes))
+        got = kernels.pair_csr(*csr, buffers.get(*sizes))
         assert all(x.tobytes() == y.tobytes() for x, y in zip(fresh, got, strict=True))
         results.append((fresh, got))
     # the two sets alternate: the second call's arrays were not written by the third
