@@ -9,8 +9,14 @@ Python's stack.
 from __future__ import annotations
 
 import functools
+import hashlib
+import os
 import re
+import stat
+import sys
+from pathlib import Path
 
+import lark
 from lark import Lark, Token, Transformer_NonRecursive, Tree, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
 
@@ -22,11 +28,52 @@ MAX_DEPTH = 200  # nesting of the parse tree; real controllers stay under 30. Th
 # (pydantic-core) refuses to nest deeper than 255, so this stays well below that.
 
 
+def _private(path: Path, kind=stat.S_ISDIR, owners: tuple[int, ...] = ()) -> bool:
+    """Whether ``path`` is a real directory (or file) that only this user can write: no symlink,
+    owned by this user (or one of ``owners``), writable by neither group nor others."""
+    try:
+        info = os.lstat(path)
+    except OSError:
+        return False
+    return (kind(info.st_mode) and info.st_uid in (os.getuid(), *owners)
+            and not info.st_mode & (stat.S_IWGRP | stat.S_IWOTH))
+
+
+def cache_file() -> Path | None:
+    """Where the LALR tables are kept between processes, or None to build them afresh.
+
+    Lark unpickles its cache before it checks it, so whoever can write the file can run code in
+    the next process that loads it. Lark's own default is a predictable name in the shared
+    temporary directory; ours is a directory of this user's (``$XDG_CACHE_HOME/fsmlang`` or
+    ``~/.cache/fsmlang``), made with mode 0700, used only while it and the file in it are owned by
+    this user and writable by no one else. Anything else turns the cache off (0.1 s a start).
+    """
+    if not hasattr(os, "getuid"):
+        return None
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    if not os.path.isabs(base):
+        return None
+    base, folder = Path(base), Path(base) / "fsmlang"
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    except OSError:
+        return None
+    # The folder above must be as safe, or whoever writes there could swap the folder itself.
+    if not (_private(base, owners=(0,)) and _private(folder)):
+        return None
+    grammar = (Path(__file__).parent / "grammar.lark").read_bytes()
+    key = hashlib.sha256(grammar + lark.__version__.encode()).hexdigest()[:16]
+    path = folder / f"grammar-{key}-py{sys.version_info[0]}{sys.version_info[1]}.lark"
+    if not os.path.lexists(path):
+        return path  # Lark writes it; only this user can write into the folder
+    return path if _private(path, kind=stat.S_ISREG) else None
+
+
 @functools.cache
 def _parser() -> Lark:
-    # cache=True keeps the LALR tables in a temporary file: a new process starts 0.1 s sooner.
+    cache = cache_file()  # the tables kept between processes: a new process starts 0.1 s sooner
     return Lark.open("grammar.lark", rel_to=__file__, parser="lalr", propagate_positions=True,
-                     maybe_placeholders=False, cache=True)
+                     maybe_placeholders=False, cache=str(cache) if cache else False)
 
 
 # How a terminal reads in "expected ..." messages.
