@@ -23,9 +23,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from runtime.arena import Arena  # noqa: E402
-from runtime.sensors import FOOTBOT_RADIUS  # noqa: E402
-from runtime.world import World, WorldConfig  # noqa: E402
+from runtime.sim.arena import Arena  # noqa: E402
+from runtime.sim.sensors import FOOTBOT_RADIUS  # noqa: E402
+from runtime.sim.world import World, WorldConfig  # noqa: E402
 
 PHASES = ("physics", "pairs", "line_of_sight", "sensing")
 

@@ -1,7 +1,7 @@
 """The typed catalogue of sensor queries and motion primitives.
 
 The checker reads this table to type calls in guards, actions and motions; the runtime
-implements every entry (``runtime.primitives``) and a test proves the two agree. Nothing here
+implements every entry (``runtime.sim.primitives``) and a test proves the two agree. Nothing here
 imports the simulator, so ``fsmlang check`` runs without pymunk.
 
 A primitive is written ``name`` when it takes no argument (``time_in_state``, ``diffuse``) and

@@ -170,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_codes)
 
     try:
-        from runtime import commands
+        from runtime.cli import simulate as commands
     except ImportError:  # the runtime's dependencies are missing: the language still works
         commands = None
     if commands is not None:

@@ -11,8 +11,7 @@ import pytest
 import shapely
 from PIL import Image
 
-from runtime import arena_cmd
-from runtime.arena import (
+from runtime.sim.arena import (
     ARENAS_DIR,
     DEFAULT_ARENA,
     FOOTBOT_RADIUS,
@@ -23,6 +22,7 @@ from runtime.arena import (
     load_arena,
     parse_arena,
 )
+from runtime.view import picture as arena_cmd
 
 BAD_DIR = Path(__file__).parent / "arenas_bad"
 ARENA_FILES = sorted(ARENAS_DIR.glob("*.toml"))
@@ -296,7 +296,7 @@ def test_path_command_json_and_text(capsys):
 
 
 def test_format_reference_in_docstring_is_a_valid_arena():
-    import runtime.arena as ra
+    import runtime.sim.arena as ra
 
     block = ra.__doc__.split("::\n\n", 1)[1].split("\nPolygons are")[0]
     a = parse_arena("\n".join(line[4:] for line in block.splitlines()), "<docstring>")

@@ -22,9 +22,9 @@ from pathlib import Path
 import pytest
 
 import fsmlang
-from runtime import experiment as ex
-from runtime import report
-from runtime.arena import PAPER_ASTAR_M, arena_names
+from runtime.experiments import report
+from runtime.experiments import sweep as ex
+from runtime.sim.arena import PAPER_ASTAR_M, arena_names
 
 REPO = Path(__file__).resolve().parent.parent
 SUBGOAL = str(REPO / "behaviors" / "subgoal.fsm")
@@ -66,7 +66,7 @@ def test_trial_seeds_are_fixed_digests():
     assert ex.trial_seed(1, "*", "open1", 100, 0) == 3141263051
     assert ex.trial_seed(1, "*", "open1", 100, 1) == 3326542623
     assert ex.trial_seed(7, "behaviors/subgoal.fsm", "obstacle1", 60, 3) == 701481191
-    code = "from runtime.experiment import trial_seed; print(trial_seed(1, '*', 'open1', 100, 0))"
+    code = "from runtime.experiments.sweep import trial_seed; print(trial_seed(1, '*', 'open1', 100, 0))"
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,
                          env={**os.environ, "PYTHONHASHSEED": "12345"}, check=True)
     assert out.stdout.strip() == "3141263051"
@@ -195,7 +195,7 @@ def _count(db: Path) -> int:
 def test_killed_sweep_resumes_without_duplicates(tmp_path, capsys):
     spec, out = write_spec(tmp_path, max_ticks=60), tmp_path / "out"  # 8 trials
     db = out / "trials.sqlite"
-    proc = subprocess.Popen([sys.executable, "-m", "runtime.experiment", str(spec), "--workers", "1",
+    proc = subprocess.Popen([sys.executable, "-m", "runtime.experiments.sweep", str(spec), "--workers", "1",
                              "--out", str(out), "--quiet"], cwd=REPO, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 40

@@ -24,10 +24,10 @@ import pytest
 from PIL import Image
 
 from fsmlang import palette
-from runtime import frames as fr
-from runtime.arena import load_arena
-from runtime.arena_cmd import image_size, world_to_pixel
-from runtime.trace import Trace, TraceWriter, load_trace
+from runtime.sim.arena import load_arena
+from runtime.sim.trace import Trace, TraceWriter, load_trace
+from runtime.view import frames as fr
+from runtime.view.picture import image_size, world_to_pixel
 
 T, N = 40, 6
 PATH = [[1.2, 2.0], [3.0, 3.2], [5.0, 3.5], [6.6, 3.2]]

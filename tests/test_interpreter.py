@@ -5,9 +5,9 @@ import pytest
 
 from fsmlang import palette
 from fsmlang.builder import load
-from runtime import primitives
-from runtime.interpreter import Program
-from runtime.sensors import Percepts
+from runtime.sim import primitives
+from runtime.sim.interpreter import Program
+from runtime.sim.sensors import Percepts
 
 
 def program(src: str, params=None) -> Program:
@@ -280,7 +280,7 @@ def test_and_or_skip_the_right_side_only_where_the_left_decides_every_robot():
 
 
 def test_group_by_key_is_a_stable_sort_of_the_kept_indices():
-    from runtime import kernels
+    from runtime.sim import kernels
 
     rng = np.random.default_rng(3)
     for n, n_states in ((0, 1), (1, 3), (50, 7), (1000, 4)):

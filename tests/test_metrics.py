@@ -1,10 +1,10 @@
-"""The run's metrics (runtime.metrics): the path chain, formation and settling."""
+"""The run's metrics (runtime.sim.metrics): the path chain, formation and settling."""
 
 import numpy as np
 import pytest
 import shapely
 
-from runtime.metrics import Metrics, chain
+from runtime.sim.metrics import Metrics, chain
 
 NEST, GOAL = (0.0, 0.0), (2.7, 0.0)
 

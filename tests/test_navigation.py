@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from fsmlang.builder import load
-from runtime.arena import arena_from_dict
-from runtime.primitives import IMPLEMENTATIONS, Context
-from runtime.sensors import Percepts
+from runtime.sim.arena import arena_from_dict
+from runtime.sim.primitives import IMPLEMENTATIONS, Context
+from runtime.sim.sensors import Percepts
 
 LIGHT_AHEAD = np.zeros((1, 24))
 LIGHT_AHEAD[0, [23, 0]] = 0.5  # the light straight ahead (rays at -7.5 and +7.5 deg)
@@ -140,7 +140,7 @@ def test_robots_behind_an_obstacle_get_home_around_it_far_more_often_than_by_the
     perfect: with seed 2 three robots stay on the box's face near the foot of the light's
     perpendicular, 1.5-1.9 m up with the light 2 m up, where the field's lean along the face
     turns; the controllers switch side after a stall, this bare behaviour does not.)"""
-    from runtime.simulate import simulate
+    from runtime.sim.simulate import simulate
 
     def home(move):
         path = tmp_path / "homing.fsm"

@@ -6,11 +6,11 @@ import shapely
 
 from fsmlang import palette
 from fsmlang.builder import load
-from runtime import primitives
-from runtime.arena import load_arena
-from runtime.interpreter import Program
-from runtime.simulate import simulate
-from runtime.world import World
+from runtime.sim import primitives
+from runtime.sim.arena import load_arena
+from runtime.sim.interpreter import Program
+from runtime.sim.simulate import simulate
+from runtime.sim.world import World
 
 TA = "behaviors/subgoal_task_allocation.fsm"
 SUBGOAL = "behaviors/subgoal.fsm"
@@ -24,7 +24,7 @@ def _rewrote(run, *fields):
 
 def _swarm(behavior, n, seed, params=None, positions=None, headings=None, arena="open1"):
     """A behaviour's program running in ``arena`` for ``n`` robots: (program, world, run,
-    percepts of tick 0), stepped by hand as ``runtime.simulate`` does."""
+    percepts of tick 0), stepped by hand as ``runtime.sim.simulate`` does."""
     program = Program(load(behavior).graph, params)
     world = World(load_arena(arena), n, seed=seed, positions=positions, headings=headings)
     ctx = primitives.Context(percepts=None, tick=0, seed=seed, n=n, config=world.config)
@@ -115,8 +115,8 @@ BOX = {
 def test_a_seeded_run_forms_a_path_around_an_obstacle(behavior):
     import shapely
 
-    from runtime.arena import arena_from_dict
-    from runtime.paths import geodesic_path
+    from runtime.sim.arena import arena_from_dict
+    from runtime.sim.paths import geodesic_path
 
     arena = arena_from_dict(BOX)
     result = simulate(load(behavior).graph, arena, 50, seed=1, max_ticks=12000)

@@ -8,8 +8,8 @@ import time
 import pytest
 import shapely
 
-from runtime.arena import PAPER_ASTAR_M, ArenaError, arena_names, load_arena, parse_arena
-from runtime.paths import FOOTBOT_RADIUS, astar_path, geodesic_path, polyline_length
+from runtime.sim.arena import PAPER_ASTAR_M, ArenaError, arena_names, load_arena, parse_arena
+from runtime.sim.paths import FOOTBOT_RADIUS, astar_path, geodesic_path, polyline_length
 
 R = FOOTBOT_RADIUS
 
@@ -124,7 +124,7 @@ def test_astar_is_optimal_on_its_grid(name):
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import dijkstra
 
-    from runtime.paths import _endpoint_cells, blocked_grid
+    from runtime.sim.paths import _endpoint_cells, blocked_grid
 
     a = load_arena(name)
     blocked, xs, ys = blocked_grid(a)

@@ -14,8 +14,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_frames import close, synthetic_trace  # noqa: E402
 
 from fsmlang import palette  # noqa: E402
-from runtime import plots  # noqa: E402
-from runtime.frames import DEAD_FILL, MissingExtraError  # noqa: E402
+from runtime.view import plots  # noqa: E402
+from runtime.view.frames import DEAD_FILL, MissingExtraError  # noqa: E402
 
 needs_mpl = pytest.mark.skipif(importlib.util.find_spec("matplotlib") is None,
                                reason="the plots extra (matplotlib) is not installed")

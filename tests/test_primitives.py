@@ -11,8 +11,8 @@ import pytest
 
 from fsmlang import palette
 from fsmlang.catalogue import PRIMITIVES
-from runtime.primitives import IMPLEMENTATIONS, Context, pose_targets
-from runtime.sensors import SENSOR_ANGLES, Percepts
+from runtime.sim.primitives import IMPLEMENTATIONS, Context, pose_targets
+from runtime.sim.sensors import SENSOR_ANGLES, Percepts
 
 T = palette.TARGET_INDEX
 RED, BLUE, WHITE = T["red"], T["blue"], T["white"]
@@ -353,7 +353,7 @@ def test_position_and_go_to():
 
 
 def test_counter_based_rng():
-    from runtime import rng
+    from runtime.sim import rng
 
     ids = np.arange(10_000)
     u = rng.uniform01(9, 3, 17, ids)

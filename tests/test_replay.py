@@ -23,8 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_frames import PATH, close, synthetic_trace  # noqa: E402
 
 from fsmlang import palette  # noqa: E402
-from runtime import frames as fr  # noqa: E402
-from runtime.replay import render_html, replay_data, write_html  # noqa: E402
+from runtime.view import frames as fr  # noqa: E402
+from runtime.view.replay import render_html, replay_data, write_html  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 RED, GREEN, WHITE = palette.rgb("red"), palette.rgb("green"), palette.rgb("white")
@@ -260,7 +260,7 @@ def test_real_run(browser, tmp_path):
 def _cli(argv):
     import argparse
 
-    from runtime import replay
+    from runtime.view import replay
 
     ap = argparse.ArgumentParser(prog="fsmlang")
     replay.register(ap.add_subparsers())
@@ -269,7 +269,7 @@ def _cli(argv):
 
 
 def test_cli_replay_and_plot(tmp_path, capsys):
-    from runtime.trace import TraceWriter
+    from runtime.sim.trace import TraceWriter
 
     tr = synthetic_trace()
     w = TraceWriter()
@@ -295,7 +295,7 @@ def test_cli_replay_and_plot(tmp_path, capsys):
     # fsmlang simulate --replay: straight from the TraceWriter, no file in between
     import argparse
 
-    from runtime.replay import replay_after_simulate
+    from runtime.view.replay import replay_after_simulate
 
     ns = argparse.Namespace(replay=str(tmp_path / "sim.html"), max_frames=None, every=None,
                             fps=None, scale=None)

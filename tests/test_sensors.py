@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from fsmlang import palette
-from runtime import kernels
-from runtime.arena import Arena
-from runtime.sensors import FOOTBOT_RADIUS as R
-from runtime.sensors import SENSOR_ANGLES, light_readings, proximity_distance, proximity_reading
-from runtime.world import World, WorldConfig
+from runtime.sim import kernels
+from runtime.sim.arena import Arena
+from runtime.sim.sensors import FOOTBOT_RADIUS as R
+from runtime.sim.sensors import SENSOR_ANGLES, light_readings, proximity_distance, proximity_reading
+from runtime.sim.world import World, WorldConfig
 
 RED = palette.COLOUR_INDEX["red"]
 OFF = palette.OFF
@@ -292,7 +292,7 @@ def test_messages_and_blobs_match_brute_force():
     import shapely
     from shapely.geometry import LineString
 
-    from runtime.arena import load_arena
+    from runtime.sim.arena import load_arena
 
     a = load_arena("complex1")
     rng = np.random.default_rng(0)
@@ -422,8 +422,8 @@ def test_gather_column_is_numpy_indexing():
 
 
 def test_blobs_from_the_messages_are_the_camera_pairs_blobs(monkeypatch):
-    from runtime.arena import load_arena
-    from runtime.sensors import Sensing
+    from runtime.sim.arena import load_arena
+    from runtime.sim.sensors import Sensing
 
     a = load_arena("complex1")
     rng = np.random.default_rng(4)

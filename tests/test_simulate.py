@@ -10,9 +10,9 @@ import pytest
 
 from fsmlang.builder import load
 from fsmlang.cli import main
-from runtime.arena import load_arena
-from runtime.simulate import failure_schedule, simulate
-from runtime.trace import TraceWriter, load_trace
+from runtime.sim.arena import load_arena
+from runtime.sim.simulate import failure_schedule, simulate
+from runtime.sim.trace import TraceWriter, load_trace
 
 BEHAVIOR = "behaviors/subgoal.fsm"
 
@@ -107,9 +107,9 @@ def test_bad_bench_sizes_are_exit_2(value, capsys):
 
 
 def test_a_sparse_trace_still_counts_every_firing(tmp_path):
-    from runtime.commands import trace_meta
-    from runtime.replay import replay_data
-    from runtime.world import WorldConfig
+    from runtime.cli.simulate import trace_meta
+    from runtime.sim.world import WorldConfig
+    from runtime.view.replay import replay_data
 
     graph, arena = load(BEHAVIOR).graph, load_arena("open1")
     trace = TraceWriter(every=5)

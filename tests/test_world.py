@@ -9,10 +9,10 @@ import pytest
 import shapely
 
 from fsmlang import palette
-from runtime.arena import Arena, load_arena
-from runtime.sensors import FOOTBOT_RADIUS as R
-from runtime.steering import HARD_TURN, NO_TURN, SOFT_TURN, wheel_speeds
-from runtime.world import INTERWHEEL, World, WorldConfig
+from runtime.sim.arena import Arena, load_arena
+from runtime.sim.sensors import FOOTBOT_RADIUS as R
+from runtime.sim.steering import HARD_TURN, NO_TURN, SOFT_TURN, wheel_speeds
+from runtime.sim.world import INTERWHEEL, World, WorldConfig
 
 RED = palette.COLOUR_INDEX["red"]
 MAX = 0.1

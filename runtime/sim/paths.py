@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from .arena import FOOTBOT_RADIUS, Arena, ArenaError
+from runtime.sim.arena import FOOTBOT_RADIUS, Arena, ArenaError
 
 __all__ = ["FOOTBOT_RADIUS", "PlannedPath", "astar_path", "geodesic_path", "polyline_length"]
 

@@ -3,7 +3,7 @@
 Each expression of the graph is compiled once into a closure. Per tick the program groups the
 robots by state and evaluates that state's guards, actions, LED and motion over the group at
 once: no per-robot Python in the loop. Sensor queries and motion primitives
-(``runtime.primitives``) are computed for the whole swarm and indexed, so one query shared by
+(``runtime.sim.primitives``) are computed for the whole swarm and indexed, so one query shared by
 several guards costs one evaluation per tick (cached by call site when its arguments cannot
 change within the tick).
 
@@ -26,8 +26,8 @@ import numpy as np
 from fsmlang import catalogue, palette
 from fsmlang import model as m
 from fsmlang.printer import expr_text
-from runtime import kernels, primitives
-from runtime.steering import wheel_speeds
+from runtime.sim import kernels, primitives
+from runtime.sim.steering import wheel_speeds
 
 
 def _target_mask(names) -> int:

@@ -73,7 +73,7 @@ from shapely.geometry.polygon import orient
 FOOTBOT_RADIUS = 0.085036758
 """Foot-bot body radius (m), as in ARGoS."""
 
-ARENAS_DIR = Path(__file__).resolve().parent.parent / "arenas"
+ARENAS_DIR = Path(__file__).resolve().parents[2] / "arenas"
 DEFAULT_ARENA = "open1"
 QUAD_SEGS = 4
 """Segments per quarter circle when inflating obstacles."""

@@ -36,7 +36,7 @@ def parse_sets(graph, sets: list[str]) -> dict:
 
 
 def _load_arena(name: str):
-    from runtime.arena import ArenaError, load_arena
+    from runtime.sim.arena import ArenaError, load_arena
 
     try:
         return load_arena(name)
@@ -66,13 +66,13 @@ def _progress(total: int, desc: str, enabled: bool):
 
 
 def cmd_simulate(args) -> int:
-    from runtime.arena import DEFAULT_ARENA, ArenaError
-    from runtime.simulate import failure_schedule, simulate
-    from runtime.trace import TraceWriter
-    from runtime.world import WorldConfig
+    from runtime.sim.arena import DEFAULT_ARENA, ArenaError
+    from runtime.sim.simulate import failure_schedule, simulate
+    from runtime.sim.trace import TraceWriter
+    from runtime.sim.world import WorldConfig
 
     if getattr(args, "replay", None):
-        from runtime.replay import check_replay_target
+        from runtime.view.replay import check_replay_target
 
         problem = check_replay_target(args.replay)
         if problem:
@@ -105,7 +105,7 @@ def cmd_simulate(args) -> int:
             trace.save(args.trace, meta)
             print(f"wrote {args.trace}", file=sys.stderr)
         if args.replay:
-            from runtime.replay import replay_after_simulate
+            from runtime.view.replay import replay_after_simulate
 
             rc = replay_after_simulate(trace, meta, args)
     if args.json:
@@ -153,14 +153,14 @@ def summary_table(s: dict) -> str:
 
 
 def cmd_arena(args) -> int:
-    from runtime import arena_cmd
+    from runtime.view import picture as arena_cmd
 
     if args.arena_command == "show":
         return arena_cmd.show(args.arena, args.output, with_paths=not args.no_paths)
     if args.arena_command == "path":
         return arena_cmd.path(args.arena, as_json=args.json, resolution=args.resolution)
     if args.arena_command == "list":
-        from runtime.arena import arena_names
+        from runtime.sim.arena import arena_names
 
         for name in arena_names():
             a = _load_arena(name)
@@ -170,7 +170,7 @@ def cmd_arena(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from runtime.bench import run_bench
+    from runtime.cli.bench import run_bench
 
     return run_bench(args)
 
@@ -197,8 +197,8 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--trace", metavar="FILE", help="write every tick to FILE (.npz, see runtime/trace.py)")
     p.add_argument("--trace-every", type=int, default=1, metavar="K", help="keep one tick in K in the trace")
-    from runtime.replay import add_replay_options
-    from runtime.replay import register as register_replay
+    from runtime.view.replay import add_replay_options
+    from runtime.view.replay import register as register_replay
 
     add_replay_options(p, simulate=True)
     p.add_argument("--substeps", type=int, default=10, help="physics substeps per tick (ARGoS: 10)")
@@ -225,7 +225,7 @@ def register(sub) -> None:
     asub.add_parser("list", help="the arenas shipped in arenas/")
     p.set_defaults(run=_guard(cmd_arena))
 
-    from runtime import experiment
+    from runtime.experiments import sweep as experiment
 
     p = sub.add_parser("experiment", help="sweeps: behaviours x arenas x robots x trials; Table III")
     experiment.add_arguments(p)

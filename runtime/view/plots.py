@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .frames import (
+from runtime.sim.trace import Trace
+from runtime.view.frames import (
     DEAD_FILL,
     MissingExtraError,
     as_trace,
@@ -22,7 +23,6 @@ from .frames import (
     state_colours,
     state_rgb,
 )
-from .trace import Trace
 
 WHITE_EDGE = "#8c8c8c"
 LABEL_CYCLE = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",

@@ -15,12 +15,12 @@ import math
 import sys
 from pathlib import Path
 
-from runtime.arena import arena_from_dict
+from runtime.sim.arena import arena_from_dict
 
 WARMUP_TICKS = 5
 # a small swarm runs 3 s first: past the first trip's 1 s budget, so every state's kernels load
 WARMUP_SMALL = (100, 30)
-DEFAULT_BEHAVIOR = Path(__file__).resolve().parent.parent / "behaviors" / "subgoal.fsm"
+DEFAULT_BEHAVIOR = Path(__file__).resolve().parents[2] / "behaviors" / "subgoal.fsm"
 
 
 def scaled_arena(n: int):
@@ -38,8 +38,8 @@ def scaled_arena(n: int):
 
 
 def bench_one(graph, n: int, ticks: int) -> dict:
-    from runtime.simulate import simulate
-    from runtime.world import WorldConfig
+    from runtime.sim.simulate import simulate
+    from runtime.sim.world import WorldConfig
 
     arena = scaled_arena(n)
     config = WorldConfig(camera_range=1.0, rab_range=3.0, line_of_sight=True, substeps=10)

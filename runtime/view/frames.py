@@ -1,6 +1,6 @@
 """Pictures of a run: one frame as PNG, the run as an animated GIF or an MP4.
 
-Every frame is the arena picture of :func:`runtime.arena_cmd.render_arena` (drawn once, then
+Every frame is the arena picture of :func:`runtime.view.picture.render_arena` (drawn once, then
 copied) with the robots on top, a title band (behaviour, arena, seed, time and tick) and a legend
 strip below the arena with the live count of robots per state, each in its state's colour.
 
@@ -10,7 +10,7 @@ notch towards their heading. Two LED colours are drawn specially, as in the pape
 disc with a dashed rim. A failed robot is a grey disc with a cross. The formed path
 (``meta.summary.path``) is a dark green polyline from its formation tick on.
 
-The same style table (:func:`led_style`) drives the HTML replay (:mod:`runtime.replay`), so the
+The same style table (:func:`led_style`) drives the HTML replay (:mod:`runtime.view.replay`), so the
 three views look alike. GIFs need only Pillow; MP4 needs the ``video`` extra (imageio-ffmpeg,
 which ships its own ffmpeg binary).
 """
@@ -26,10 +26,9 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from fsmlang import palette
-
-from .arena import FOOTBOT_RADIUS, Arena, ArenaError, load_arena
-from .arena_cmd import TEXT, _font, draw_landmarks, layout, render_arena, world_to_pixel
-from .trace import Trace, load_trace
+from runtime.sim.arena import FOOTBOT_RADIUS, Arena, ArenaError, load_arena
+from runtime.sim.trace import Trace, load_trace
+from runtime.view.picture import TEXT, _font, draw_landmarks, layout, render_arena, world_to_pixel
 
 ROBOT_RADIUS = FOOTBOT_RADIUS
 DISC_EDGE = (60, 60, 60)
@@ -66,7 +65,7 @@ def as_trace(trace: Trace | str | Path) -> Trace:
 
 
 def trace_from_writer(writer, meta: dict) -> Trace:
-    """The :class:`Trace` a :class:`runtime.trace.TraceWriter` would save, without the file
+    """The :class:`Trace` a :class:`runtime.sim.trace.TraceWriter` would save, without the file
     (``fsmlang simulate --replay`` draws straight from memory)."""
     arrays = writer.arrays(len(meta.get("labels", ())))
     if not len(arrays["tick"]):

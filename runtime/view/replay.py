@@ -4,7 +4,7 @@
 millimetres (little-endian int16, int32 for arenas over 32 m), headings to 1/256 turn, states
 and LEDs as bytes (LED 255 = a failed robot), cumulative transition counts as int32, each typed
 array base64-encoded; the arena's geometry comes along. The page draws it on a canvas in the
-style of :mod:`runtime.frames` (discs in LED colours, ``red_yellow`` red with a yellow ring,
+style of :mod:`runtime.view.frames` (discs in LED colours, ``red_yellow`` red with a yellow ring,
 ``dashed_magenta`` with a dashed rim, the formed path from its formation tick on) with the time,
 the tick and a live count of robots per state, and has play/pause, speed, a scrub slider and
 step buttons (keys: space, left/right arrows, Home/End).
@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # the drawing imports are deferred: `fsmlang --help` stays quick
     import numpy as np
 
-    from .trace import Trace
+    from runtime.sim.trace import Trace
 
 DEAD_LED = 255
 
@@ -59,10 +59,9 @@ def replay_data(trace: Trace | str | Path, max_frames: int = 3000) -> dict:
     import numpy as np
 
     from fsmlang import palette
-
-    from . import arena_cmd as ac
-    from .arena import FOOTBOT_RADIUS
-    from .frames import (
+    from runtime.sim.arena import FOOTBOT_RADIUS
+    from runtime.view import picture as ac
+    from runtime.view.frames import (
         DEAD_FILL,
         DEAD_MARK,
         DISC_EDGE,
@@ -183,9 +182,9 @@ def write_replay(trace: Trace | str | Path, out: str | Path, *, max_frames: int 
                  every: int | None = None, fps: float | None = None, scale: float | None = None,
                  frame: int = -1) -> Path:
     """Write ``trace`` by ``out``'s suffix: ``.html`` the replay page (:func:`write_html`),
-    ``.gif`` / ``.mp4`` an animation (:func:`runtime.frames.write_gif` / ``write_mp4``), ``.png``
+    ``.gif`` / ``.mp4`` an animation (:func:`runtime.view.frames.write_gif` / ``write_mp4``), ``.png``
     one frame (default the last). Options left None take each writer's default."""
-    from . import frames
+    from runtime.view import frames
 
     suffix = Path(out).suffix.lower()
     kw = {k: v for k, v in (("every", every), ("fps", fps), ("scale", scale),
@@ -234,7 +233,7 @@ def add_replay_options(p, simulate: bool = False) -> None:
 
 
 def _report(fn, *args, **kw) -> int:
-    from .frames import MissingExtraError, TraceError
+    from runtime.view.frames import MissingExtraError, TraceError
 
     try:
         out = fn(*args, **kw)
@@ -256,7 +255,7 @@ def _replay_kw(args) -> dict:
 def replay_after_simulate(writer, meta: dict, args) -> int:
     """``fsmlang simulate --replay FILE``: draw the recorded run (``writer``, a TraceWriter) to
     ``args.replay``. 0, or 2 with ``error: ...`` on stderr."""
-    from .frames import trace_from_writer
+    from runtime.view.frames import trace_from_writer
 
     return _report(lambda: write_replay(trace_from_writer(writer, meta), args.replay,
                                         **_replay_kw(args)))
@@ -276,7 +275,7 @@ def cmd_replay(args) -> int:
 
 def cmd_plot(args) -> int:
     """``fsmlang plot TRACE -o OUT.png``."""
-    from .plots import plot_states
+    from runtime.view.plots import plot_states
 
     return _report(plot_states, args.trace, args.output, bins=args.bins,
                    size=(args.width / args.dpi, args.height / args.dpi), dpi=args.dpi)
@@ -322,7 +321,7 @@ def screenshot(html: str | Path, out_png: str | Path, frame: int | None = None,
     Chromium driven by Playwright (``pip install playwright``, ``apt-get install chromium``;
     Playwright's own browser download is not used). ``crop`` trims the empty space below the
     page. Raises :class:`MissingExtraError` when either is missing."""
-    from .frames import MissingExtraError
+    from runtime.view.frames import MissingExtraError
 
     try:
         from playwright.sync_api import sync_playwright

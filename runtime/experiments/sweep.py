@@ -22,7 +22,7 @@ evaluation); command-line options override its keys. Spec reference::
     subgoal_gap = "60cm"                   #   path as written in `behaviors`) or "*" for every
                                            #   behaviour that has the parameter; values as
                                            #   `fsmlang simulate --set` takes them
-    [world]                                # optional runtime.world.WorldConfig fields
+    [world]                                # optional runtime.sim.world.WorldConfig fields
     rab_drop = 0.05                        #   (substeps, rab_noise, rab_drop, light_model, ...)
 
     [compare]                              # which behaviour is Table III's "Subgoal" column and
@@ -57,7 +57,7 @@ one after another; otherwise a local ``ProcessPoolExecutor(max_workers=K)`` (K d
 **Outputs.** ``<out>/trials.csv`` (one line per trial of this spec, in spec order),
 ``<out>/table.md`` (Table III per arena and swarm size, the paper comparison, the paper's
 summary statements, and every behaviour's statistics; also printed), and with ``--figures``
-``<out>/figures/*.png`` (see ``runtime.report``).
+``<out>/figures/*.png`` (see ``runtime.experiments.report``).
 """
 
 from __future__ import annotations
@@ -89,7 +89,7 @@ from pydantic import (
     field_validator,
 )
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 DEFAULT_BASELINE = "behaviors/subgoal.fsm"
 DEFAULT_TREATMENT = "behaviors/subgoal_task_allocation.fsm"
 DEFAULT_ARENAS = ["open1", "open2", "open3", "obstacle1", "obstacle2", "obstacle3",
@@ -169,7 +169,7 @@ class Spec(_Model):
     @field_validator("world")
     @classmethod
     def _world(cls, v):
-        from runtime.world import WorldConfig
+        from runtime.sim.world import WorldConfig
 
         known = {f.name: f for f in fields(WorldConfig)}
         for key in v:
@@ -390,7 +390,7 @@ def _find(p: str, spec_path: Path | None) -> Path | None:
 
 
 def _param_overrides(spec: Spec, graph, bid: str, src: str) -> dict[str, Any]:
-    from runtime.commands import CommandError, parse_sets
+    from runtime.cli.simulate import CommandError, parse_sets
 
     have = {p.name for p in graph.params}
     sets = []
@@ -413,8 +413,14 @@ def _param_overrides(spec: Spec, graph, bid: str, src: str) -> dict[str, Any]:
 
 
 def _arena_info(aid: str, spec_path: Path | None, cache: dict, src: str) -> ArenaInfo:
-    from runtime.arena import ARENAS_DIR, ArenaError, arena_names, load_arena, resolve_arena_path
-    from runtime.paths import astar_path, geodesic_path
+    from runtime.sim.arena import (
+        ARENAS_DIR,
+        ArenaError,
+        arena_names,
+        load_arena,
+        resolve_arena_path,
+    )
+    from runtime.sim.paths import astar_path, geodesic_path
 
     path = resolve_arena_path(aid)
     if not path.is_file() and spec_path is not None and not Path(aid).is_absolute():
@@ -528,7 +534,7 @@ def _check_room(a: ArenaInfo, robots: int, src: str) -> None:
     """Raise ExperimentError when ``robots`` robots do not fit the arena's start area."""
     import numpy as np
 
-    from runtime.arena import ArenaError
+    from runtime.sim.arena import ArenaError
 
     try:
         _arena_cached(a.ref).sample_start(robots, rng=np.random.default_rng(0))
@@ -539,7 +545,7 @@ def _check_room(a: ArenaInfo, robots: int, src: str) -> None:
 
 @lru_cache(maxsize=16)
 def _arena_cached(ref: str):
-    from runtime.arena import load_arena
+    from runtime.sim.arena import load_arena
 
     return load_arena(ref)
 
@@ -553,8 +559,8 @@ def run_trial(behavior: str, arena: str, robots: int, seed: int, max_ticks: int,
     ``Result.summary()`` with ``sources_sha256`` (the behaviour's source digest, as the worker
     saw it) and ``version`` added. Top-level and picklable, for process pools and Dask."""
     import fsmlang
-    from runtime.simulate import failure_schedule, simulate
-    from runtime.world import WorldConfig
+    from runtime.sim.simulate import failure_schedule, simulate
+    from runtime.sim.world import WorldConfig
 
     graph, shas = _graph_cached(behavior, os.stat(behavior).st_mtime_ns)
     schedule = None
@@ -864,7 +870,7 @@ def run_sweep(plan: Plan, *, workers: int | None = None, executor: str | None = 
               figures: bool = False, log=None, trial_fn=None) -> SweepResult:
     """Run the plan's trials not yet stored, storing each as it finishes; then export.
     ``trial_fn`` (default :func:`run_trial`, same signature) is for tests."""
-    from runtime import report
+    from runtime.experiments import report
 
     log = log or (lambda msg: print(msg, file=sys.stderr))
     if figures:
@@ -1080,7 +1086,7 @@ def experiment_main(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m runtime.experiment ...``: the same command before the CLI wires it."""
+    """``python -m runtime.experiments.sweep ...``: the same command before the CLI wires it."""
     parser = argparse.ArgumentParser(prog="fsmlang experiment",
                                      description="sweeps of behaviours x arenas x robots x trials")
     add_arguments(parser)

@@ -3,7 +3,7 @@ robots at once.
 
 ``IMPLEMENTATIONS[name](ctx, **args)`` returns an ``(N,)`` array for a query (bool for ``bool``
 results, float64 otherwise) or ``(N, 2)`` robot-frame vectors (x ahead, y left) for a motion;
-``move`` sums weighted motions and :func:`runtime.steering.wheel_speeds` turns the sum into wheel
+``move`` sums weighted motions and :func:`runtime.sim.steering.wheel_speeds` turns the sum into wheel
 speeds (a vector's length is a speed in m/s, capped at the maximum speed).
 
 Argument conventions (what the interpreter passes):
@@ -15,7 +15,7 @@ Argument conventions (what the interpreter passes):
 * ``field``: a float array ``(M,)``, that field's decoded value in each received message;
 * an optional argument left out is simply not passed (``within`` then means the sensor's range);
 * ``chance`` / ``uniform`` / ``wander`` also take ``stream``, the call site's key (31 bits, see
-  ``fsmlang.builder.Builder._site``), so two call sites draw independently (see :mod:`runtime.rng`).
+  ``fsmlang.builder.Builder._site``), so two call sites draw independently (see :mod:`runtime.sim.rng`).
 
 Motion semantics: unit vectors unless the doc says otherwise; zero when the target is not seen.
 ``keep`` and ``align`` stop (zero) within ``ctx.arrival`` (5 mm) of their goal, which keeps a
@@ -37,9 +37,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fsmlang.catalogue import PRIMITIVES
-from runtime import kernels, rng
-from runtime.sensors import SENSOR_ANGLES, Percepts, proximity_distance
-from runtime.world import WorldConfig
+from runtime.sim import kernels, rng
+from runtime.sim.sensors import SENSOR_ANGLES, Percepts, proximity_distance
+from runtime.sim.world import WorldConfig
 
 GO_STRAIGHT_ANGLE = math.radians(5.0)  # Table I: go straight angle range -5 .. +5 deg
 DIFFUSION_DELTA = 0.1  # Table I

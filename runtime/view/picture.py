@@ -15,9 +15,8 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from fsmlang.palette import LANDMARKS
-
-from .arena import FOOTBOT_RADIUS, Arena, ArenaError, load_arena
-from .paths import PlannedPath, astar_path, geodesic_path
+from runtime.sim.arena import FOOTBOT_RADIUS, Arena, ArenaError, load_arena
+from runtime.sim.paths import PlannedPath, astar_path, geodesic_path
 
 FLOOR = (250, 250, 250)
 OUTSIDE = (255, 255, 255)
@@ -192,8 +191,8 @@ def path(arena: str, as_json: bool = False, resolution: float = 0.05) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m runtime.arena_cmd {show,path} ...`` (the fsmlang CLI wires these itself)."""
-    ap = argparse.ArgumentParser(prog="python -m runtime.arena_cmd")
+    """``python -m runtime.view.picture {show,path} ...`` (the fsmlang CLI wires these itself)."""
+    ap = argparse.ArgumentParser(prog="python -m runtime.view.picture")
     sub = ap.add_subparsers(dest="cmd", required=True)
     sp = sub.add_parser("show", help="draw an arena to PNG")
     sp.add_argument("arena")

@@ -42,7 +42,7 @@ Range and bearing (ARGoS ``range_and_bearing`` medium)
     ``rab_range`` with line of sight (obstacles block it, robots do not), unless dropped with
     probability ``rab_drop``; ``rab_noise`` adds gaussian noise of that standard deviation (m)
     to the range only (ARGoS also perturbs the direction). Draws come from
-    :mod:`runtime.rng`, keyed by (seed, tick, sender, receiver).
+    :mod:`runtime.sim.rng`, keyed by (seed, tick, sender, receiver).
 
 Ground: ``on_nest`` from ``arena.nest_contains``. Positioning: exact pose.
 """
@@ -59,11 +59,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from fsmlang import palette
-from runtime import kernels, rng
-from runtime.kernels import N_RAYS, RAY_OFFSET, RAY_SPACING, EdgeGrid
+from runtime.sim import kernels, rng
+from runtime.sim.kernels import N_RAYS, RAY_OFFSET, RAY_SPACING, EdgeGrid
 
 if TYPE_CHECKING:
-    from runtime.world import WorldConfig
+    from runtime.sim.world import WorldConfig
 
 FOOTBOT_RADIUS = 0.085036758
 SENSOR_ANGLES = RAY_OFFSET + RAY_SPACING * np.arange(N_RAYS)

@@ -2,7 +2,7 @@
 (or every robot is terminal, or the time cap).
 
 ``simulate(...)`` returns a ``Result`` whose ``summary()`` is the JSON that
-``fsmlang simulate --json`` prints; ``--trace`` keeps every tick (``runtime.trace``).
+``fsmlang simulate --json`` prints; ``--trace`` keeps every tick (``runtime.sim.trace``).
 """
 
 from __future__ import annotations
@@ -14,13 +14,13 @@ import numpy as np
 
 from fsmlang import model as m
 from fsmlang import palette
-from runtime import primitives
-from runtime.arena import Arena
-from runtime.interpreter import Program
-from runtime.metrics import Metrics
-from runtime.sensors import nest_beacon
-from runtime.trace import TraceWriter
-from runtime.world import World, WorldConfig
+from runtime.sim import primitives
+from runtime.sim.arena import Arena
+from runtime.sim.interpreter import Program
+from runtime.sim.metrics import Metrics
+from runtime.sim.sensors import nest_beacon
+from runtime.sim.trace import TraceWriter
+from runtime.sim.world import World, WorldConfig
 
 
 @dataclass

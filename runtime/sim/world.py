@@ -32,8 +32,8 @@ import pymunk
 import pymunk.batch as pb
 
 from fsmlang import palette
-from runtime import rng
-from runtime.sensors import FOOTBOT_RADIUS, Percepts, Sensing, wrap
+from runtime.sim import rng
+from runtime.sim.sensors import FOOTBOT_RADIUS, Percepts, Sensing, wrap
 
 INTERWHEEL = 0.14
 FOOTBOT_MASS = 1.6  # kg (ARGoS's dynamics2d foot-bot)
@@ -50,7 +50,7 @@ class WorldConfig:
     rab_noise: float = 0.0  # std of the range noise, m
     rab_drop: float = 0.0  # packet drop probability
     line_of_sight: bool = True  # obstacles occlude the camera and range-and-bearing
-    light_model: str = "argos"  # "argos" | "paper" (see runtime.sensors)
+    light_model: str = "argos"  # "argos" | "paper" (see runtime.sim.sensors)
     proximity_range: float = 0.1  # m beyond the body's edge
     collision_slop: float = 0.002  # m
     solver_iterations: int = 10

@@ -1,14 +1,14 @@
-"""Tables and figures of an experiment (``runtime.experiment``): Table III, its comparison with
+"""Tables and figures of an experiment (``runtime.experiments.sweep``): Table III, its comparison with
 the paper, and the paper's Fig. 7-style path pictures and box plots.
 
-Definitions (the trials are ``runtime.experiment.load_rows`` rows; medians are over formed
+Definitions (the trials are ``runtime.experiments.sweep.load_rows`` rows; medians are over formed
 trials unless said otherwise; "baseline" is Table III's *Subgoal* column, "treatment" its
 *Subgoal + Task allocation*, as the spec's ``[compare]`` chooses):
 
 * **time**: median formation tick (ticks of 0.1 s; ARGoS steps). The paper's header says "(s)"
   but its text says "in the default Argos step size"; its values (2389 .. 20123) are steps.
 * **path**: median path length (m) of the formed chain nest -> subgoals -> goal; **A\\***: our
-  grid A* (``runtime.paths.astar_path``); **path/geodesic**: path length over the geodesic
+  grid A* (``runtime.sim.paths.astar_path``); **path/geodesic**: path length over the geodesic
   shortest path, the limit no path beats (1.00 = optimal).
 * **resource reduction**: ``1 - median(active robot-seconds, treatment) /
   median(active robot-seconds, baseline)``, over formed trials (a trial stops 5 s after its
@@ -30,7 +30,7 @@ import statistics
 from collections import defaultdict
 from pathlib import Path
 
-from runtime.arena import PAPER_ASTAR_M
+from runtime.sim.arena import PAPER_ASTAR_M
 
 # The paper's Table III, by our arena names (its environments 1..8). Times are ARGoS steps
 # (ticks of 0.1 s), lengths metres, resource reduction per cent.
@@ -73,7 +73,7 @@ DASH = "–"
 
 
 def require_matplotlib() -> None:
-    from runtime.experiment import ExperimentError
+    from runtime.experiments.sweep import ExperimentError
 
     try:
         import matplotlib  # noqa: F401
@@ -358,7 +358,7 @@ def paths_figure(rows: list[dict], plan, path: Path, robots: int | None = None) 
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
 
-    from runtime.arena import load_arena
+    from runtime.sim.arena import load_arena
 
     n = robots or comparison_robots(plan)
     colours = _colours(plan)
