@@ -1,3 +1,49 @@
-"""fsmlang: swarm-robot controllers as data."""
+"""fsmlang: swarm-robot controllers as data.
+
+The front door is :func:`load`: a behaviour's file (or its text) to its validated
+:class:`~fsmlang.model.StateGraph`, or a :class:`LoadError` carrying the diagnostics. The
+pipeline behind it, one module a stage: ``parser`` (text -> syntax tree), ``includes`` (the
+files a behaviour includes), ``builder`` with ``expressions`` (names resolved, expressions
+typed, the message laid out), ``checks`` (structural lints), ``model`` (the StateGraph).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import TYPE_CHECKING
+
+from fsmlang.errors import FsmlangError, LoadError, ReadError, UsageError
+
+if TYPE_CHECKING:
+    from fsmlang.model import StateGraph
 
 __version__ = "0.1.0"
+
+
+def load(source: str | os.PathLike, path: str | None = None) -> StateGraph:
+    """The StateGraph of a behaviour. ``source`` is a file's path, or the text of a controller
+    (any string with a line break in it; ``path`` then names it in diagnostics). Raises
+    :class:`LoadError` (``.diagnostics``: its errors) or :class:`ReadError` (a subclass: the
+    file cannot be read)."""
+    from fsmlang import builder
+
+    if isinstance(source, os.PathLike) or "\n" not in source:
+        name = os.fspath(source)
+        if not os.path.exists(name):
+            raise ReadError(f"{name}: no such file")
+        if os.path.isdir(name):
+            raise ReadError(f"{name}: is a directory; give .fsm files (e.g. {name}/*.fsm)")
+        compiled = builder.load(name)
+    else:
+        name = path or "<text>"
+        compiled = builder.load(name, source)
+    if compiled.fragment:
+        raise LoadError(f"{name} is a fragment; give the behaviour that includes it", exit_code=2)
+    if not compiled.ok:
+        errors = [d for d in compiled.diagnostics if d.severity == "error"]
+        raise LoadError(f"{name} has {len(errors)} error{'s' * (len(errors) != 1)}; "
+                        f"`fsmlang check {name}` lists every finding", errors, compiled.sources)
+    return compiled.graph
+
+
+__all__ = ["FsmlangError", "LoadError", "ReadError", "UsageError", "__version__", "load"]

@@ -15,40 +15,21 @@ import gc
 import hashlib
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from fsmlang import catalogue, palette
 from fsmlang import model as m
 from fsmlang import syntax as s
 from fsmlang import types as t
+from fsmlang.checks import Usage, run_checks
 from fsmlang.diagnostics import Diagnostic, has_errors, source_lines
+from fsmlang.errors import ReadError
 from fsmlang.parser import parse
 from fsmlang.printer import expr_text
 
 FIELD_SIZES = {"u8": 1, "u16": 2, "flag": 1, "enum": 1}
 MAX_MESSAGE_BYTES = 64
-
-
-class ReadError(Exception):
-    """The entry file cannot be read or decoded (exit 2, not a diagnostic)."""
-
-
-@dataclass
-class Usage:
-    """Where names are read and written, for the unused/never-read checks."""
-
-    param_reads: set[str] = field(default_factory=set)
-    var_reads: set[str] = field(default_factory=set)
-    field_reads: set[str] = field(default_factory=set)  # read from received messages
-    field_writes: set[str] = field(default_factory=set)
-    spans: dict[str, s.Span] = field(default_factory=dict)  # declaration span by name
-    state_spans: dict[str, s.Span] = field(default_factory=dict)
-    transition_spans: dict[str, s.Span] = field(default_factory=dict)
-    led_spans: dict[str, s.Span] = field(default_factory=dict)
-    # (sources, target) of transitions left out of the graph for an error already reported
-    # (unknown state, repeated label): the structural checks count them, so there is no cascade.
-    dropped_edges: list[tuple[tuple[str, ...], str]] = field(default_factory=list)
 
 
 @dataclass
@@ -850,8 +831,6 @@ def load(path: str | os.PathLike, text: str | None = None) -> Compiled:
     try:
         compiled = Builder().build(path, text)
         if compiled.graph is not None:
-            from fsmlang.checks import run_checks
-
             compiled.diagnostics.extend(run_checks(compiled.graph, compiled.usage))
     finally:
         if collecting:

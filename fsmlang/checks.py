@@ -7,12 +7,29 @@ graph as a whole. A new rule is a function here plus one line in ``RULES``.
 from __future__ import annotations
 
 from collections import defaultdict
+from dataclasses import dataclass, field
 
 from fsmlang import model as m
-from fsmlang.builder import Usage
 from fsmlang.catalogue import ROBOT_PARAMETERS
 from fsmlang.diagnostics import Diagnostic
 from fsmlang.syntax import Span
+
+
+@dataclass
+class Usage:
+    """Where names are read and written, for the unused/never-read checks."""
+
+    param_reads: set[str] = field(default_factory=set)
+    var_reads: set[str] = field(default_factory=set)
+    field_reads: set[str] = field(default_factory=set)  # read from received messages
+    field_writes: set[str] = field(default_factory=set)
+    spans: dict[str, Span] = field(default_factory=dict)  # declaration span by name
+    state_spans: dict[str, Span] = field(default_factory=dict)
+    transition_spans: dict[str, Span] = field(default_factory=dict)
+    led_spans: dict[str, Span] = field(default_factory=dict)
+    # (sources, target) of transitions left out of the graph for an error already reported
+    # (unknown state, repeated label): the structural checks count them, so there is no cascade.
+    dropped_edges: list[tuple[tuple[str, ...], str]] = field(default_factory=list)
 
 
 def _span(loc: m.Location) -> Span:

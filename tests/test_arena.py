@@ -11,11 +11,12 @@ import pytest
 import shapely
 from PIL import Image
 
+from fsmlang.cli import main
+from runtime.experiments.paper import PAPER_ASTAR_M
 from runtime.sim.arena import (
     ARENAS_DIR,
     DEFAULT_ARENA,
     FOOTBOT_RADIUS,
-    PAPER_ASTAR_M,
     Arena,
     ArenaError,
     arena_names,
@@ -252,7 +253,7 @@ rect = [0.2, 2.0, 1.2, 3.0]
 
 def test_show_writes_png_with_pink_goal(tmp_path):
     out = tmp_path / "a.png"
-    assert arena_cmd.show("obstacle1", str(out)) == 0
+    assert main(["arena", "show", "obstacle1", "-o", str(out)]) == 0
     a = load_arena("obstacle1")
     img = Image.open(out).convert("RGB")
     assert img.size == arena_cmd.image_size(a, 100)
@@ -275,23 +276,23 @@ def test_render_arena_scale():
 
 def test_show_reports_bad_arena(tmp_path, capsys):
     out = tmp_path / "bad.png"
-    assert arena_cmd.show(str(BAD_DIR / "unreachable.toml"), str(out)) == 2
+    assert main(["arena", "show", str(BAD_DIR / "unreachable.toml"), "-o", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "unreachable" in err
     assert not out.exists()
 
 
 def test_path_command_json_and_text(capsys):
-    assert arena_cmd.path("complex1", as_json=True) == 0
+    assert main(["arena", "path", "complex1", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["arena"] == "complex1"
     assert doc["geodesic"]["length_m"] <= doc["astar"]["length_m"]
     assert doc["astar"]["points"][0] == pytest.approx(doc["start"])
     assert doc["astar"]["points"][-1] == pytest.approx(doc["goal"])
-    assert arena_cmd.path("complex1") == 0
+    assert main(["arena", "path", "complex1"]) == 0
     out = capsys.readouterr().out
     assert "A* (grid 0.05 m):" in out and "geodesic:" in out
-    assert arena_cmd.path("nope") == 2
+    assert main(["arena", "path", "nope"]) == 2
     assert capsys.readouterr().err.startswith("error: ")
 
 

@@ -22,9 +22,14 @@ from pathlib import Path
 import pytest
 
 import fsmlang
-from runtime.experiments import report
-from runtime.experiments import sweep as ex
-from runtime.sim.arena import PAPER_ASTAR_M, arena_names
+from fsmlang.cli import run as experiment_main
+from runtime.cli.experiment import _overrides, experiment, experiment_arguments
+from runtime.experiments import executors, figures, paper, report
+from runtime.experiments.plan import Plan, _sources_digest, behavior_sources, make_plan, trial_seed
+from runtime.experiments.spec import DEFAULT_ARENAS, ExperimentError, load_spec
+from runtime.experiments.store import SCHEMA, connect
+from runtime.experiments.sweep import run_sweep
+from runtime.sim.arena import arena_names
 
 REPO = Path(__file__).resolve().parent.parent
 SUBGOAL = str(REPO / "behaviors" / "subgoal.fsm")
@@ -43,9 +48,9 @@ def write_spec(tmp_path: Path, trials: int = 2, arenas=("open1", "obstacle1"), e
     return path
 
 
-def plan_for(spec_path: Path, out: Path) -> ex.Plan:
-    spec, sp = ex.load_spec(str(spec_path))
-    return ex.make_plan(spec, sp, str(out))
+def plan_for(spec_path: Path, out: Path) -> Plan:
+    spec, sp = load_spec(str(spec_path))
+    return make_plan(spec, sp, str(out))
 
 
 def stable(rows):
@@ -54,7 +59,8 @@ def stable(rows):
 
 def parse(argv):
     p = argparse.ArgumentParser()
-    ex.add_arguments(p)
+    experiment_arguments(p)
+    p.set_defaults(run=experiment)
     return p.parse_args(argv)
 
 
@@ -63,10 +69,10 @@ def parse(argv):
 
 def test_trial_seeds_are_fixed_digests():
     # blake2b of a canonical string: the same in every process, machine and Python version
-    assert ex.trial_seed(1, "*", "open1", 100, 0) == 3141263051
-    assert ex.trial_seed(1, "*", "open1", 100, 1) == 3326542623
-    assert ex.trial_seed(7, "behaviors/subgoal.fsm", "obstacle1", 60, 3) == 701481191
-    code = "from runtime.experiments.sweep import trial_seed; print(trial_seed(1, '*', 'open1', 100, 0))"
+    assert trial_seed(1, "*", "open1", 100, 0) == 3141263051
+    assert trial_seed(1, "*", "open1", 100, 1) == 3326542623
+    assert trial_seed(7, "behaviors/subgoal.fsm", "obstacle1", 60, 3) == 701481191
+    code = "from runtime.experiments.plan import trial_seed; print(trial_seed(1, '*', 'open1', 100, 0))"
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,
                          env={**os.environ, "PYTHONHASHSEED": "12345"}, check=True)
     assert out.stdout.strip() == "3141263051"
@@ -90,13 +96,13 @@ def test_plan_pairs_seeds_and_keys(tmp_path):
 
 
 def test_paper_spec_is_table_iii():
-    spec, path = ex.load_spec(str(REPO / "experiments" / "paper.toml"))
-    assert set(spec.arenas) == set(arena_names()) and spec.arenas == ex.DEFAULT_ARENAS
+    spec, path = load_spec(str(REPO / "experiments" / "paper.toml"))
+    assert set(spec.arenas) == set(arena_names()) and spec.arenas == DEFAULT_ARENAS
     assert spec.robots == [60, 80, 100] and spec.trials == 5 and spec.max_ticks == 30000
     assert spec.compare.baseline.endswith("subgoal.fsm")
     assert spec.compare.treatment.endswith("subgoal_task_allocation.fsm")
-    assert {k: v["astar_m"] for k, v in report.PAPER_TABLE_III.items()} == PAPER_ASTAR_M
-    assert [v["env"] for v in report.PAPER_TABLE_III.values()] == list(range(1, 9))
+    assert {k: v["astar_m"] for k, v in paper.PAPER_TABLE_III.items()} == paper.PAPER_ASTAR_M
+    assert [v["env"] for v in paper.PAPER_TABLE_III.values()] == list(range(1, 9))
 
 
 @pytest.mark.parametrize("text, needle", [
@@ -117,7 +123,7 @@ def test_bad_specs_name_the_file_and_field(tmp_path, capsys, monkeypatch, text, 
     monkeypatch.chdir(REPO)
     path = tmp_path / "bad.toml"
     path.write_text(text + "\n")
-    assert ex.experiment_main(parse([str(path), "--out", str(tmp_path / "o"), "--quiet"])) == 2
+    assert experiment_main(parse([str(path), "--out", str(tmp_path / "o"), "--quiet"])) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and needle in err and "Traceback" not in err
     assert str(path) in err or "unknown arena" in err
@@ -126,10 +132,10 @@ def test_bad_specs_name_the_file_and_field(tmp_path, capsys, monkeypatch, text, 
 def test_cli_options_override_the_spec(tmp_path):
     args = parse([str(write_spec(tmp_path)), "--robots", "6,8", "--robots", "12", "--arenas",
                   "open2", "--trials", "4", "--seed", "9", "--max-ticks", "50"])
-    spec, _ = ex.load_spec(args.spec, ex._overrides(args))
+    spec, _ = load_spec(args.spec, _overrides(args))
     assert (spec.robots, spec.arenas, spec.trials, spec.seed, spec.max_ticks) == ([6, 8, 12], ["open2"], 4, 9, 50)
-    with pytest.raises(ex.ExperimentError, match="--trials: trials"):
-        ex.load_spec(args.spec, {"trials": 0})
+    with pytest.raises(ExperimentError, match="--trials: trials"):
+        load_spec(args.spec, {"trials": 0})
 
 
 # --------------------------------------------------------------------------- executors
@@ -137,9 +143,9 @@ def test_cli_options_override_the_spec(tmp_path):
 
 def test_same_rows_serial_pool_and_dask(tmp_path):
     spec = write_spec(tmp_path, behaviors=(TA,))  # 2 arenas x 1 robot count x 2 trials
-    serial = ex.run_sweep(plan_for(spec, tmp_path / "serial"), workers=1, progress=False)
+    serial = run_sweep(plan_for(spec, tmp_path / "serial"), workers=1, progress=False)
     assert serial.ran == 4 and not serial.failed
-    pool = ex.run_sweep(plan_for(spec, tmp_path / "pool"), workers=2, progress=False)
+    pool = run_sweep(plan_for(spec, tmp_path / "pool"), workers=2, progress=False)
     assert stable(pool.rows) == stable(serial.rows)
     assert {r["seed"] for r in serial.rows} == {t.seed for t in serial.plan.trials}
     assert all(r["astar_m"] > r["geodesic_m"] > 0 for r in serial.rows)
@@ -154,7 +160,7 @@ def test_same_rows_serial_pool_and_dask(tmp_path):
 
     with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
         address = "dask://" + cluster.scheduler_address.removeprefix("tcp://")
-        dask = ex.run_sweep(plan_for(spec, tmp_path / "dask"), executor=address, progress=False)
+        dask = run_sweep(plan_for(spec, tmp_path / "dask"), executor=address, progress=False)
     assert stable(dask.rows) == stable(serial.rows)
 
 
@@ -165,14 +171,14 @@ def test_unreachable_dask_and_missing_dask(tmp_path, capsys, monkeypatch):
     args = parse([str(write_spec(tmp_path)), "--out", str(tmp_path / "o"), "--executor",
                   f"dask://127.0.0.1:{port}", "--quiet"])
     if HAVE_DASK:
-        monkeypatch.setattr(ex, "DASK_CONNECT_TIMEOUT", 1.0)
-        assert ex.experiment_main(args) == 2
+        monkeypatch.setattr(executors, "DASK_CONNECT_TIMEOUT", 1.0)
+        assert experiment_main(args) == 2
         assert "error: cannot reach the Dask scheduler" in capsys.readouterr().err
     monkeypatch.setitem(sys.modules, "distributed", None)  # as if not installed
-    assert ex.experiment_main(args) == 2
+    assert experiment_main(args) == 2
     assert "fsmlang[dask]" in capsys.readouterr().err
     args.executor = "dask://nowhere"
-    assert ex.experiment_main(args) == 2
+    assert experiment_main(args) == 2
     assert "dask://HOST:PORT" in capsys.readouterr().err
 
 
@@ -195,7 +201,7 @@ def _count(db: Path) -> int:
 def test_killed_sweep_resumes_without_duplicates(tmp_path, capsys):
     spec, out = write_spec(tmp_path, max_ticks=60), tmp_path / "out"  # 8 trials
     db = out / "trials.sqlite"
-    proc = subprocess.Popen([sys.executable, "-m", "runtime.experiments.sweep", str(spec), "--workers", "1",
+    proc = subprocess.Popen([sys.executable, "-m", "fsmlang.cli", "experiment", str(spec), "--workers", "1",
                              "--out", str(out), "--quiet"], cwd=REPO, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 40
@@ -209,10 +215,10 @@ def test_killed_sweep_resumes_without_duplicates(tmp_path, capsys):
     assert 2 <= stored < 8
 
     args = parse([str(spec), "--out", str(out), "--workers", "1", "--quiet"])
-    assert ex.experiment_main(args) == 2  # no --resume: nothing is overwritten
+    assert experiment_main(args) == 2  # no --resume: nothing is overwritten
     assert "already holds" in capsys.readouterr().err
     args.resume = True
-    assert ex.experiment_main(args) == 0
+    assert experiment_main(args) == 0
     captured = capsys.readouterr()
     assert f"{8 - stored} trials run, {stored} already stored" in captured.err
     assert "## Table III (this sweep)" in captured.out
@@ -223,7 +229,7 @@ def test_killed_sweep_resumes_without_duplicates(tmp_path, capsys):
     assert len(keys) == len(set(keys)) == 8 and set(keys) == {t.key for t in plan.trials}
     assert len(sweeps) == 2 and sweeps[0][0] == fsmlang.__version__
     assert '"robots": [10]' in sweeps[0][1] and "path_formation.fsm" in sweeps[0][2]
-    assert ex.experiment_main(args) == 0  # all stored: runs nothing, exports again
+    assert experiment_main(args) == 0  # all stored: runs nothing, exports again
     assert "0 trials run, 8 already stored" in capsys.readouterr().err
 
 
@@ -233,7 +239,7 @@ def test_killed_sweep_resumes_without_duplicates(tmp_path, capsys):
 def fake_trial(behavior, arena, robots, seed, max_ticks, params=None, failures=None, world=None,
                hold_ticks=50):
     """A stand-in for run_trial with formed paths, a pure function of its arguments."""
-    _, shas = ex.behavior_sources(behavior)
+    _, shas = behavior_sources(behavior)
     ta = "task_allocation" in behavior
     formed = seed % 5 != 0
     length = 5.0 + (seed % 97) / 50 - (0.4 if ta else 0.0)
@@ -244,7 +250,7 @@ def fake_trial(behavior, arena, robots, seed, max_ticks, params=None, failures=N
             "formation_tick": tick if formed else None, "path_length_m": length if formed else None,
             "path_intact": formed and seed % 3 != 1, "path": path if formed else [], "active_robot_seconds": (300.0 if ta else 900.0) + seed % 11,
             "engaged_robots": 5, "state_counts": {"Exploring": robots}, "transition_counts": {"a": 1},
-            "wall_seconds": 0.0, "sources_sha256": ex._sources_digest(shas), "version": "test"}
+            "wall_seconds": 0.0, "sources_sha256": _sources_digest(shas), "version": "test"}
 
 
 def broken_trial(*args, **kwargs):
@@ -255,17 +261,17 @@ def broken_trial(*args, **kwargs):
 
 def test_failed_trials_are_reported_and_retried(tmp_path):
     plan = plan_for(write_spec(tmp_path, trials=3), tmp_path / "out")
-    first = ex.run_sweep(plan, workers=1, progress=False, trial_fn=broken_trial)
+    first = run_sweep(plan, workers=1, progress=False, trial_fn=broken_trial)
     odd = sum(t.seed % 2 for t in plan.trials)
     assert 0 < odd < 12 and len(first.failed) == odd and len(first.rows) == 12 - odd
     assert "TypeError: boom" in first.failed[0][1]
-    again = ex.run_sweep(plan, workers=1, progress=False, resume=True, trial_fn=fake_trial)
+    again = run_sweep(plan, workers=1, progress=False, resume=True, trial_fn=fake_trial)
     assert again.ran == odd and len(again.rows) == 12
 
 
 def test_table_iii_and_figures(tmp_path):
     plan = plan_for(write_spec(tmp_path, trials=5), tmp_path / "out")
-    res = ex.run_sweep(plan, workers=1, progress=False, trial_fn=fake_trial, figures=HAVE_MPL)
+    res = run_sweep(plan, workers=1, progress=False, trial_fn=fake_trial, figures=HAVE_MPL)
     rows = res.rows
     cell = report.table_iii(rows, plan)[1]  # obstacle1, 10 robots
     base = [r for r in rows if r["behavior"] == SUBGOAL and r["arena"] == "obstacle1"]
@@ -280,7 +286,7 @@ def test_table_iii_and_figures(tmp_path):
     assert cell["intact_treatment"] == (sum(r["path_intact"] for r in ft), len(ft))
     assert cell["ratio_baseline"] == pytest.approx(statistics.median(
         r["path_length_m"] / r["geodesic_m"] for r in fb), abs=1e-6)
-    med = report.median_trial(fb)
+    med = figures.median_trial(fb)
     assert med["path_length_m"] == sorted(r["path_length_m"] for r in fb)[(len(fb) - 1) // 2]
     assert med["path"] and isinstance(med["path"][0], list)  # the polyline came back from SQLite
 
@@ -305,7 +311,7 @@ def test_a_database_from_before_path_intact_gains_the_column(tmp_path):
 
     db = tmp_path / "trials.sqlite"
     old = sqlite3.connect(str(db))
-    old.executescript(ex.SCHEMA.replace("    path_intact INTEGER,\n", ""))
+    old.executescript(SCHEMA.replace("    path_intact INTEGER,\n", ""))
     old.close()
-    conn = ex.connect(db)
+    conn = connect(db)
     assert "path_intact" in {r[1] for r in conn.execute("PRAGMA table_info(trials)")}

@@ -8,7 +8,8 @@ import time
 import pytest
 import shapely
 
-from runtime.sim.arena import PAPER_ASTAR_M, ArenaError, arena_names, load_arena, parse_arena
+from runtime.experiments.paper import PAPER_ASTAR_M
+from runtime.sim.arena import ArenaError, arena_names, load_arena, parse_arena
 from runtime.sim.paths import FOOTBOT_RADIUS, astar_path, geodesic_path, polyline_length
 
 R = FOOTBOT_RADIUS

@@ -258,14 +258,9 @@ def test_real_run(browser, tmp_path):
 
 
 def _cli(argv):
-    import argparse
+    from fsmlang.cli import main
 
-    from runtime.view import replay
-
-    ap = argparse.ArgumentParser(prog="fsmlang")
-    replay.register(ap.add_subparsers())
-    args = ap.parse_args(argv)
-    return args.run(args)
+    return main(argv)
 
 
 def test_cli_replay_and_plot(tmp_path, capsys):
@@ -295,11 +290,10 @@ def test_cli_replay_and_plot(tmp_path, capsys):
     # fsmlang simulate --replay: straight from the TraceWriter, no file in between
     import argparse
 
-    from runtime.view.replay import replay_after_simulate
+    from runtime.cli.replay import draw
 
-    ns = argparse.Namespace(replay=str(tmp_path / "sim.html"), max_frames=None, every=None,
-                            fps=None, scale=None)
-    assert replay_after_simulate(w, tr.meta, ns) == 0
+    ns = argparse.Namespace(max_frames=None, every=None, fps=None, scale=None)
+    assert draw(w.trace(tr.meta), str(tmp_path / "sim.html"), ns) == 0
     assert (tmp_path / "sim.html").read_text().count("fsmlang-replay/1") == 1
 
 

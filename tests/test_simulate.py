@@ -107,7 +107,7 @@ def test_bad_bench_sizes_are_exit_2(value, capsys):
 
 
 def test_a_sparse_trace_still_counts_every_firing(tmp_path):
-    from runtime.cli.simulate import trace_meta
+    from runtime.sim.simulate import trace_meta
     from runtime.sim.world import WorldConfig
     from runtime.view.replay import replay_data
 

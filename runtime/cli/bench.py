@@ -15,7 +15,7 @@ import math
 import sys
 from pathlib import Path
 
-from runtime.sim.arena import arena_from_dict
+from fsmlang.errors import UsageError
 
 WARMUP_TICKS = 5
 # a small swarm runs 3 s first: past the first trip's 1 s budget, so every state's kernels load
@@ -24,6 +24,8 @@ DEFAULT_BEHAVIOR = Path(__file__).resolve().parents[2] / "behaviors" / "subgoal.
 
 
 def scaled_arena(n: int):
+    from runtime.sim.arena import arena_from_dict
+
     k = math.sqrt(n / 100.0)
     w, h = 8.0 * k, 4.0 * k
     return arena_from_dict({
@@ -60,20 +62,23 @@ def bench_one(graph, n: int, ticks: int) -> dict:
     }
 
 
-def run_bench(args) -> int:
-    from fsmlang.cli import load_graph
+def bench_arguments(p) -> None:
+    p.add_argument("--robots", default="100,1000,10000", help="comma-separated swarm sizes")
+    p.add_argument("--ticks", type=int, default=100)
+    p.add_argument("--behavior", default=None, help="default: behaviors/subgoal.fsm")
+    p.add_argument("--json", action="store_true")
 
-    graph = load_graph(args.behavior or str(DEFAULT_BEHAVIOR))
-    if graph is None:
-        return 1
+
+def bench(args) -> int:
+    import fsmlang
+
+    graph = fsmlang.load(args.behavior or DEFAULT_BEHAVIOR)
     try:
         sizes = [int(x) for x in str(args.robots).split(",") if x.strip()]
     except ValueError:
-        print(f"error: --robots {args.robots}: give swarm sizes like 100,1000,10000", file=sys.stderr)
-        return 2
+        raise UsageError(f"--robots {args.robots}: give swarm sizes like 100,1000,10000") from None
     if not sizes or min(sizes) < 1:
-        print("error: --robots needs swarm sizes of at least 1 robot", file=sys.stderr)
-        return 2
+        raise UsageError("--robots needs swarm sizes of at least 1 robot")
     rows = []
     for n in sizes:
         print(f"bench: {n} robots x {args.ticks} ticks ...", file=sys.stderr)

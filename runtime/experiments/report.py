@@ -1,13 +1,13 @@
-"""Tables and figures of an experiment (``runtime.experiments.sweep``): Table III, its comparison with
+r"""Tables and figures of an experiment (``runtime.experiments``): Table III, its comparison with
 the paper, and the paper's Fig. 7-style path pictures and box plots.
 
-Definitions (the trials are ``runtime.experiments.sweep.load_rows`` rows; medians are over formed
+Definitions (the trials are ``runtime.experiments.store.load_rows`` rows; medians are over formed
 trials unless said otherwise; "baseline" is Table III's *Subgoal* column, "treatment" its
 *Subgoal + Task allocation*, as the spec's ``[compare]`` chooses):
 
 * **time**: median formation tick (ticks of 0.1 s; ARGoS steps). The paper's header says "(s)"
   but its text says "in the default Argos step size"; its values (2389 .. 20123) are steps.
-* **path**: median path length (m) of the formed chain nest -> subgoals -> goal; **A\\***: our
+* **path**: median path length (m) of the formed chain nest -> subgoals -> goal; **A\***: our
   grid A* (``runtime.sim.paths.astar_path``); **path/geodesic**: path length over the geodesic
   shortest path, the limit no path beats (1.00 = optimal).
 * **resource reduction**: ``1 - median(active robot-seconds, treatment) /
@@ -15,12 +15,6 @@ trials unless said otherwise; "baseline" is Table III's *Subgoal* column, "treat
   path forms, so this is the cost of forming the path); the "all trials" column uses every
   trial, the unformed ones running to the time cap.
 * **success**: formed trials / trials.
-
-Figures (matplotlib, the ``plots`` extra; drawn with the object API, no pyplot, no display):
-``paths.png`` - per arena, the A* path (red), the baseline's path (blue) and the treatment's
-(green), each from the trial with the median path length at the comparison swarm size, over the
-arena (the paper's Fig. 7; dashed grey: geodesic); ``box_formation_time.png`` and
-``box_path_ratio.png`` - per arena and swarm size, the formed trials of every behaviour.
 """
 
 from __future__ import annotations
@@ -28,60 +22,15 @@ from __future__ import annotations
 import math
 import statistics
 from collections import defaultdict
-from pathlib import Path
 
-from runtime.sim.arena import PAPER_ASTAR_M
+from runtime.experiments.paper import PAPER_SUMMARY, PAPER_TABLE_III
 
-# The paper's Table III, by our arena names (its environments 1..8). Times are ARGoS steps
-# (ticks of 0.1 s), lengths metres, resource reduction per cent.
-PAPER_TABLE_III: dict[str, dict[str, float]] = {
-    "open1": {"env": 1, "time_subgoal": 4677, "time_ta": 5047,
-              "path_subgoal_m": 6.57, "path_ta_m": 5.015, "resource_reduction_pct": 77.1},
-    "open2": {"env": 2, "time_subgoal": 7348, "time_ta": 2389,
-              "path_subgoal_m": 7.375, "path_ta_m": 5.22, "resource_reduction_pct": 75.4},
-    "open3": {"env": 3, "time_subgoal": 5977, "time_ta": 5026,
-              "path_subgoal_m": 7.475, "path_ta_m": 5.93, "resource_reduction_pct": 75.4},
-    "obstacle1": {"env": 4, "time_subgoal": 9754, "time_ta": 8383,
-                  "path_subgoal_m": 9.88, "path_ta_m": 7.91, "resource_reduction_pct": 52.5},
-    "obstacle2": {"env": 5, "time_subgoal": 10124, "time_ta": 8164,
-                  "path_subgoal_m": 7.515, "path_ta_m": 7.31, "resource_reduction_pct": 49.2},
-    "obstacle3": {"env": 6, "time_subgoal": 14471, "time_ta": 15280,
-                  "path_subgoal_m": 10.05, "path_ta_m": 9.155, "resource_reduction_pct": 47.1},
-    "complex1": {"env": 7, "time_subgoal": 10464, "time_ta": 7679,
-                 "path_subgoal_m": 7.115, "path_ta_m": 7.295, "resource_reduction_pct": 76.2},
-    "complex2": {"env": 8, "time_subgoal": 20123, "time_ta": 19770,
-                 "path_subgoal_m": 10.57, "path_ta_m": 10.46, "resource_reduction_pct": 42.9},
-}
-for _name, _row in PAPER_TABLE_III.items():  # the A* column lives with the arenas
-    _row["astar_m"] = PAPER_ASTAR_M[_name]
 TABLE_III_ROBOTS = 100
 """Table III does not say its swarm size; the evaluation ran 60..100 robots. We compare at 100
 (the largest), or at the sweep's largest size when 100 is not swept."""
 
-# The paper's summary statements (Evaluation section), per cent.
-PAPER_SUMMARY: dict[str, float] = {
-    "test_cases": 40,
-    "baseline_success_pct": 80.0,
-    "baseline_shorter_than_astar_pct": 25.0,
-    "ta_shorter_than_astar_pct": 40.0,
-    "ta_shorter_than_baseline_pct": 100.0,
-    "ta_faster_pct": 87.5,
-    "mean_resource_reduction_pct": 61.93,
-}
 
 DASH = "–"
-
-
-def require_matplotlib() -> None:
-    from runtime.experiments.sweep import ExperimentError
-
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        raise ExperimentError("--figures needs matplotlib: pip install 'fsmlang[plots]'") from None
-
-
-# --------------------------------------------------------------------------- statistics
 
 
 def median(values) -> float | None:
@@ -197,9 +146,6 @@ def paper_statements(rows: list[dict], plan) -> dict:
     }
 
 
-# --------------------------------------------------------------------------- markdown
-
-
 def markdown(headers: list[str], body: list[list[str]], align: str | None = None) -> str:
     align = align or "l" + "r" * (len(headers) - 1)
     sep = ["---:" if a == "r" else ":---" for a in align]
@@ -299,165 +245,3 @@ def render_tables(rows: list[dict], plan) -> str:
                              _fmt(st["ticks"], 0)])
     parts.append(markdown(head, body, "llr" + "r" * 7))
     return "\n".join(parts) + "\n"
-
-
-# --------------------------------------------------------------------------- figures
-
-BASELINE_COLOUR, TREATMENT_COLOUR, ASTAR_COLOUR = "tab:blue", "tab:green", "tab:red"
-OTHER_COLOURS = ["tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"]
-
-
-def _colours(plan) -> dict[str, str]:
-    out, others = {}, iter(OTHER_COLOURS * 4)
-    for b in plan.behaviors:
-        out[b.id] = (BASELINE_COLOUR if b.id == plan.baseline else
-                     TREATMENT_COLOUR if b.id == plan.treatment else next(others))
-    return out
-
-
-def _label(plan, bid: str) -> str:
-    if bid == plan.baseline:
-        return "Subgoal"
-    if bid == plan.treatment:
-        return "Subgoal + TA"
-    return plan.behavior(bid).name
-
-
-def median_trial(group: list[dict]) -> dict | None:
-    """The formed trial with the median path length (the lower median for an even count)."""
-    formed = sorted((r for r in group if r["formed"] and r["path"]),
-                    key=lambda r: (r["path_length_m"], r["trial"]))
-    return formed[(len(formed) - 1) // 2] if formed else None
-
-
-def _draw_arena(ax, arena) -> None:
-    from matplotlib.patches import Circle, Polygon, Rectangle
-
-    ax.add_patch(Rectangle((0, 0), arena.width, arena.height, facecolor="#fafafa",
-                           edgecolor="#282828", linewidth=2, zorder=0))
-    ax.add_patch(Polygon(arena.nest, closed=True, facecolor="#aad2fa", edgecolor="none", zorder=1))
-    for o in arena.obstacles:
-        ax.add_patch(Polygon(o, closed=True, facecolor="#969696", edgecolor="#5a5a5a", zorder=2))
-    ax.add_patch(Circle(arena.light_position, 0.08, facecolor="#ffdc00", edgecolor="#c88c00", zorder=6))
-    ax.add_patch(Circle(arena.goal, 0.30, facecolor="none", edgecolor="#ffbedc", zorder=6))
-    ax.add_patch(Circle(arena.goal, 0.09, facecolor="#ff5fa0", edgecolor="none", zorder=6))
-    ax.set_xlim(-0.05, arena.width + 0.05)
-    ax.set_ylim(-0.05, arena.height + 0.05)
-    ax.set_aspect("equal")
-    ax.set_axis_off()
-
-
-def _line(ax, points, **kw):
-    if points:
-        xs, ys = zip(*points, strict=True)
-        ax.plot(xs, ys, **kw)
-
-
-def paths_figure(rows: list[dict], plan, path: Path, robots: int | None = None) -> Path:
-    """Fig. 7: one panel per arena with A* (red), each behaviour's median-trial path."""
-    from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
-
-    from runtime.sim.arena import load_arena
-
-    n = robots or comparison_robots(plan)
-    colours = _colours(plan)
-    k = len(plan.arenas)
-    ncols = 2 if k > 1 else 1
-    nrows = math.ceil(k / ncols)
-    fig = Figure(figsize=(6.4 * ncols, 3.6 * nrows + 0.6), layout="constrained")
-    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
-    by = cells(rows)
-    for ax, a in zip(axes, plan.arenas, strict=False):
-        arena = load_arena(a.ref)
-        _draw_arena(ax, arena)
-        _line(ax, a.geodesic_points, color="0.45", linestyle="--", linewidth=0.9, zorder=3)
-        _line(ax, a.astar_points, color=ASTAR_COLOUR, linewidth=2.0, zorder=4)
-        notes = [f"A* {a.astar_m:.2f} m"]
-        for i, b in enumerate(plan.behaviors):
-            r = median_trial(by.get((b.id, a.id, n), []))
-            if r is None:
-                notes.append(f"{_label(plan, b.id)} –")
-                continue
-            # earlier behaviours drawn wider, so a path another one repeats still shows
-            _line(ax, r["path"], color=colours[b.id], linewidth=max(1.5, 3.4 - 1.0 * i), marker="o",
-                  markersize=max(3.0, 5.0 - 1.0 * i), zorder=5 + i)
-            notes.append(f"{_label(plan, b.id)} {r['path_length_m']:.2f} m")
-        ax.set_title(f"{a.id}: " + ", ".join(notes), fontsize=9)
-    for ax in axes[k:]:
-        ax.set_visible(False)
-    handles = [Line2D([], [], color=ASTAR_COLOUR, linewidth=2, label="A*"),
-               Line2D([], [], color="0.45", linestyle="--", label="geodesic")]
-    handles += [Line2D([], [], color=colours[b.id], linewidth=2, marker="o", markersize=3.5,
-                       label=f"{_label(plan, b.id)} (median trial)") for b in plan.behaviors]
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=9)
-    fig.suptitle(f"Formed paths, {n} robots", fontsize=11)
-    fig.savefig(path, dpi=110)
-    return path
-
-
-def box_figure(rows: list[dict], plan, path: Path, value: str, ylabel: str, title: str,
-               reference=None) -> Path:
-    """Box plots of ``value`` over formed trials: per arena (x), per behaviour (boxes), one
-    panel per swarm size. ``reference(arena_info)`` draws a red tick per arena (e.g. A*)."""
-    from matplotlib.figure import Figure
-    from matplotlib.patches import Patch
-
-    colours = _colours(plan)
-    robots = plan.spec.robots
-    nb = len(plan.behaviors)
-    fig = Figure(figsize=(max(6.0, 1.1 * len(plan.arenas) * max(1, nb) / 1.6), 2.9 * len(robots) + 0.6),
-                 layout="constrained")
-    axes = fig.subplots(len(robots), 1, squeeze=False).ravel()
-    by = cells(rows)
-    width = 0.8 / max(1, nb)
-    for ax, n in zip(axes, robots, strict=True):
-        anything = False
-        for bi, b in enumerate(plan.behaviors):
-            for ai, a in enumerate(plan.arenas):
-                vals = [r[value] for r in by.get((b.id, a.id, n), []) if r["formed"] and r[value] is not None]
-                if not vals:
-                    continue
-                anything = True
-                pos = ai + (bi - (nb - 1) / 2) * width
-                bp = ax.boxplot([vals], positions=[pos], widths=width * 0.85, patch_artist=True,
-                                manage_ticks=False)
-                for patch in bp["boxes"]:
-                    patch.set_facecolor(colours[b.id])
-                    patch.set_alpha(0.6)
-                for med in bp["medians"]:
-                    med.set_color("black")
-        if reference is not None:
-            for ai, a in enumerate(plan.arenas):
-                ref = reference(a)
-                if ref is not None:
-                    ax.hlines(ref, ai - 0.45, ai + 0.45, colors=ASTAR_COLOUR, linewidth=1.2)
-        if not anything:
-            ax.text(0.5, 0.5, "no formed trials", transform=ax.transAxes, ha="center", va="center",
-                    color="0.4")
-        ax.set_xticks(range(len(plan.arenas)), [a.id for a in plan.arenas], fontsize=8)
-        ax.set_xlim(-0.6, len(plan.arenas) - 0.4)
-        ax.set_ylabel(ylabel)
-        ax.set_title(f"{n} robots", fontsize=9)
-        ax.grid(axis="y", alpha=0.3)
-    handles = [Patch(facecolor=colours[b.id], alpha=0.6, label=_label(plan, b.id)) for b in plan.behaviors]
-    if reference is not None:
-        handles.append(Patch(facecolor=ASTAR_COLOUR, label="A*"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=9)
-    fig.suptitle(title, fontsize=11)
-    fig.savefig(path, dpi=110)
-    return path
-
-
-def write_figures(rows: list[dict], plan, folder: Path) -> list[Path]:
-    """``paths.png``, ``box_formation_time.png``, ``box_path_ratio.png`` in ``folder``."""
-    require_matplotlib()
-    folder.mkdir(parents=True, exist_ok=True)
-    return [
-        paths_figure(rows, plan, folder / "paths.png"),
-        box_figure(rows, plan, folder / "box_formation_time.png", "formation_tick",
-                   "formation time (ticks)", "Formation time, formed trials"),
-        box_figure(rows, plan, folder / "box_path_ratio.png", "path_ratio", "path / geodesic",
-                   "Path length over the geodesic, formed trials (red: A*)",
-                   reference=lambda a: a.astar_m / a.geodesic_m if a.geodesic_m else None),
-    ]

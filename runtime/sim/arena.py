@@ -70,6 +70,8 @@ from pydantic import (
 from shapely.geometry import Point, Polygon, box
 from shapely.geometry.polygon import orient
 
+from fsmlang.errors import FsmlangError
+
 FOOTBOT_RADIUS = 0.085036758
 """Foot-bot body radius (m), as in ARGoS."""
 
@@ -80,25 +82,12 @@ QUAD_SEGS = 4
 
 DEFAULT_LIGHT_INTENSITY = 3.0
 
-# Table III of the paper: A* path length (m) per environment, keyed by our arena names
-# (environments 1..8 = open1..3, obstacle1..3, complex1..2).
-PAPER_ASTAR_M: dict[str, float] = {
-    "open1": 5.00,
-    "open2": 5.64,
-    "open3": 6.645,
-    "obstacle1": 7.215,
-    "obstacle2": 7.945,
-    "obstacle3": 8.625,
-    "complex1": 7.155,
-    "complex2": 9.56,
-}
-
 _AREA_EPS = 1e-9
 
 Vertex = tuple[float, float]
 
 
-class ArenaError(Exception):
+class ArenaError(FsmlangError):
     """An arena file (or arena) is not usable. ``str()`` is ``"path: field: message (hint)"``."""
 
     def __init__(self, path: str | Path | None, field: str, message: str, hint: str = ""):

@@ -63,7 +63,7 @@ from runtime.sim import kernels, rng
 from runtime.sim.kernels import N_RAYS, RAY_OFFSET, RAY_SPACING, EdgeGrid
 
 if TYPE_CHECKING:
-    from runtime.sim.world import WorldConfig
+    from runtime.sim.config import WorldConfig
 
 FOOTBOT_RADIUS = 0.085036758
 SENSOR_ANGLES = RAY_OFFSET + RAY_SPACING * np.arange(N_RAYS)

@@ -2,7 +2,9 @@
 (or every robot is terminal, or the time cap).
 
 ``simulate(...)`` returns a ``Result`` whose ``summary()`` is the JSON that
-``fsmlang simulate --json`` prints; ``--trace`` keeps every tick (``runtime.sim.trace``).
+``fsmlang simulate --json`` prints; :func:`trial` adds the recorded :class:`Trace` (one tick in
+``trace_every``) with its ``meta`` (:func:`trace_meta`). ``runtime.simulate`` is the front door
+to :func:`trial`, taking names and files where this takes built objects.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from runtime.sim.arena import Arena
 from runtime.sim.interpreter import Program
 from runtime.sim.metrics import Metrics
 from runtime.sim.sensors import nest_beacon
-from runtime.sim.trace import TraceWriter
+from runtime.sim.trace import Trace, TraceWriter
 from runtime.sim.world import World, WorldConfig
 
 
@@ -120,3 +122,46 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
                   metrics=metrics, state_names=program.state_names, labels=program.labels,
                   final_states=run.state.astype(np.int64), transition_counts=run.transition_counts,
                   wall_seconds=wallclock.perf_counter() - started, params=program.params, timings=timings)
+
+
+def trace_meta(result: Result, graph: m.StateGraph, arena: Arena, config: WorldConfig) -> dict:
+    """The ``meta`` of a trace: what ran, the names behind the arrays' indices, the summary."""
+    return {
+        "format": "fsmlang-trace/1",
+        "behavior": graph.name,
+        "arena": arena.name,
+        "arena_file": arena.source_path,
+        "seed": result.seed,
+        "robots": result.robots,
+        "tick_seconds": config.tick,
+        "states": result.state_names,
+        "labels": result.labels,
+        # each label's declared edge: its source states (comma-separated) and its target
+        "transitions": [[", ".join(t.sources), t.target] for t in graph.transitions],
+        "colours": list(palette.COLOURS),
+        "landmarks": list(palette.LANDMARKS),
+        "summary": result.summary(),
+    }
+
+
+@dataclass
+class Run:
+    """One trial's outcome: ``summary`` (what ``fsmlang simulate --json`` prints), the
+    :class:`Result` behind it, and the :class:`Trace` when one was recorded."""
+
+    summary: dict
+    result: Result
+    trace: Trace | None = None
+
+
+def trial(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_ticks: int = 30000,
+          params: dict | None = None, config: WorldConfig | None = None,
+          failures: dict[int, np.ndarray] | None = None, trace_every: int | None = None,
+          progress=None, hold_ticks: int = 50) -> Run:
+    """:func:`simulate`, recording one tick in ``trace_every`` (None: no trace)."""
+    config = config or WorldConfig()
+    writer = TraceWriter(trace_every) if trace_every else None
+    result = simulate(graph, arena, robots, seed, max_ticks, params, config, trace=writer,
+                      progress=progress, failures=failures, hold_ticks=hold_ticks)
+    trace = writer.trace(trace_meta(result, graph, arena, config)) if writer is not None else None
+    return Run(result.summary(), result, trace)

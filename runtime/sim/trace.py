@@ -39,6 +39,13 @@ class Trace:
     meta: dict
     fired_count: np.ndarray | None = None  # absent from traces written before it existed
 
+    ARRAYS = ("position", "heading", "state", "led", "alive", "fired", "tick", "fired_count")
+
+    def save(self, path: str | Path) -> None:
+        arrays = {k: getattr(self, k) for k in self.ARRAYS if getattr(self, k) is not None}
+        with open(path, "wb") as out:  # a file object: numpy would otherwise append ".npz"
+            np.savez_compressed(out, meta=np.array(json.dumps(self.meta)), **arrays)
+
 
 class TraceWriter:
     def __init__(self, every: int = 1):
@@ -74,10 +81,13 @@ class TraceWriter:
         arrays["fired_count"] = counts
         return arrays
 
-    def save(self, path: str | Path, meta: dict) -> None:
+    def trace(self, meta: dict) -> Trace:
+        """What was recorded, as the :class:`Trace` that :meth:`save` writes."""
         arrays = self.arrays(len(meta.get("labels", ())))
-        with open(path, "wb") as out:  # a file object: numpy would otherwise append ".npz"
-            np.savez_compressed(out, meta=np.array(json.dumps(meta)), **arrays)
+        return Trace(**arrays, meta=meta)
+
+    def save(self, path: str | Path, meta: dict) -> None:
+        self.trace(meta).save(path)
 
 
 def load_trace(path: str | Path) -> Trace:

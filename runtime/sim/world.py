@@ -24,7 +24,6 @@ receives messages nor sees blobs.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from time import perf_counter
 
 import numpy as np
@@ -33,28 +32,12 @@ import pymunk.batch as pb
 
 from fsmlang import palette
 from runtime.sim import rng
+from runtime.sim.config import WorldConfig
 from runtime.sim.sensors import FOOTBOT_RADIUS, Percepts, Sensing, wrap
 
 INTERWHEEL = 0.14
 FOOTBOT_MASS = 1.6  # kg (ARGoS's dynamics2d foot-bot)
 WALL_THICKNESS = 1.0
-
-
-@dataclass(frozen=True)
-class WorldConfig:
-    substeps: int = 10
-    tick: float = 0.1  # s per control step
-    camera_range: float = 1.0  # m
-    rab_range: float = 3.0  # m
-    rab_bytes: int = 10
-    rab_noise: float = 0.0  # std of the range noise, m
-    rab_drop: float = 0.0  # packet drop probability
-    line_of_sight: bool = True  # obstacles occlude the camera and range-and-bearing
-    light_model: str = "argos"  # "argos" | "paper" (see runtime.sim.sensors)
-    proximity_range: float = 0.1  # m beyond the body's edge
-    collision_slop: float = 0.002  # m
-    solver_iterations: int = 10
-    edge_cell: float = 0.5  # m, cell side of the obstacle-edge grid
 
 
 _READ = pb.BodyFields.BODY_ID | pb.BodyFields.POSITION | pb.BodyFields.ANGLE
@@ -85,12 +68,12 @@ def _convex_pieces(vertices) -> list[list[tuple[float, float]]]:
 class World:
     """``n`` foot-bots in ``arena``; see the module docstring for the tick's order."""
 
-    def __init__(self, arena, n_robots: int, *, seed: int, config: WorldConfig = WorldConfig(),
+    def __init__(self, arena, n_robots: int, *, seed: int, config: WorldConfig | None = None,
                  positions=None, headings=None):
         self.arena = arena
         self.n = n = int(n_robots)
         self.seed = int(seed)
-        self.config = config
+        self.config = config = config or WorldConfig()
         self.tick = 0
         if positions is None:
             positions = arena.sample_start(n, FOOTBOT_RADIUS, np.random.default_rng(self.seed))

@@ -26,6 +26,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from fsmlang import palette
+from fsmlang.errors import FsmlangError
 from runtime.sim.arena import FOOTBOT_RADIUS, Arena, ArenaError, load_arena
 from runtime.sim.trace import Trace, load_trace
 from runtime.view.picture import TEXT, _font, draw_landmarks, layout, render_arena, world_to_pixel
@@ -43,11 +44,11 @@ SPECIAL: dict[str, dict] = {
 }
 
 
-class MissingExtraError(ImportError):
+class MissingExtraError(FsmlangError, ImportError):
     """An optional dependency is not installed; the message says which ``pip install`` fixes it."""
 
 
-class TraceError(ValueError):
+class TraceError(FsmlangError, ValueError):
     """A trace that cannot be drawn (no arena found, no records)."""
 
 
@@ -62,15 +63,6 @@ def as_trace(trace: Trace | str | Path) -> Trace:
         return load_trace(trace)
     except (OSError, KeyError, ValueError) as err:
         raise TraceError(f"{trace}: not a readable fsmlang trace ({err})") from None
-
-
-def trace_from_writer(writer, meta: dict) -> Trace:
-    """The :class:`Trace` a :class:`runtime.sim.trace.TraceWriter` would save, without the file
-    (``fsmlang simulate --replay`` draws straight from memory)."""
-    arrays = writer.arrays(len(meta.get("labels", ())))
-    if not len(arrays["tick"]):
-        raise TraceError("nothing was recorded")
-    return Trace(**arrays, meta=meta)
 
 
 def trace_arena(trace: Trace) -> Arena:

@@ -1,4 +1,4 @@
-"""Arena commands (``show``, ``path``) and the arena picture that replay frames reuse.
+"""The arena picture: drawn by ``fsmlang arena show``, and under every replay frame.
 
 Picture layout: a title band on top, then the arena at ``scale`` px/m with a margin on every
 side; :func:`world_to_pixel` maps metres to pixels (y flipped) for that layout.
@@ -6,16 +6,13 @@ side; :func:`world_to_pixel` maps metres to pixels (y flipped) for that layout.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from fsmlang.palette import LANDMARKS
-from runtime.sim.arena import FOOTBOT_RADIUS, Arena, ArenaError, load_arena
+from runtime.sim.arena import Arena
 from runtime.sim.paths import PlannedPath, astar_path, geodesic_path
 
 FLOOR = (250, 250, 250)
@@ -128,86 +125,15 @@ def draw_path(img: Image.Image, arena: Arena, path: PlannedPath, scale: float, f
         d.line(pts, fill=fill, width=width, joint="curve")
 
 
-def show(arena: str, out: str, with_paths: bool = True, scale: float = 100) -> int:
-    """Draw ``arena`` (a name or path) to the PNG ``out``; with the A* path (red) and the
-    geodesic (dashed black). 0 on success, 2 (with ``error: ...`` on stderr) on failure."""
-    try:
-        a = load_arena(arena)
-        title = a.name
-        paths = None
-        if with_paths:
-            astar, geo = astar_path(a), geodesic_path(a)
-            paths = (astar, geo)
-            title = (f"{a.name}   A* {astar.length:.2f} m (red)   "
-                     f"geodesic {geo.length:.2f} m (dashed)")
-        img = render_arena(a, scale, title=title)
-        if paths:
-            draw_path(img, a, paths[0], scale, ASTAR, width=max(2, round(scale / 40)))
-            draw_path(img, a, paths[1], scale, GEODESIC, width=max(1, round(scale / 60)),
-                      dashed=True)
-            draw_landmarks(img, a, scale)  # markers on top of the paths
-        img.save(out, format="PNG")
-    except ArenaError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except (OSError, ValueError) as e:
-        print(f"error: cannot write {out}: {e}", file=sys.stderr)
-        return 2
-    return 0
-
-
-def _pts(path: PlannedPath) -> list[list[float]]:
-    return [[round(x, 4), round(y, 4)] for x, y in path.points]
-
-
-def path(arena: str, as_json: bool = False, resolution: float = 0.05) -> int:
-    """Print the A* (grid ``resolution``) and geodesic lengths and polylines of ``arena``."""
-    try:
-        a = load_arena(arena)
-        astar, geo = astar_path(a, resolution=resolution), geodesic_path(a)
-    except ArenaError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    if as_json:
-        doc = {
-            "arena": a.name,
-            "source": a.source_path,
-            "start": [round(v, 4) for v in a.start_centroid],
-            "goal": [round(v, 4) for v in a.goal],
-            "robot_radius_m": FOOTBOT_RADIUS,
-            "astar": {"length_m": round(astar.length, 4), "resolution_m": resolution,
-                      "points": _pts(astar)},
-            "geodesic": {"length_m": round(geo.length, 4), "points": _pts(geo)},
-        }
-        print(json.dumps(doc))
-        return 0
-    print(f"arena {a.name} ({a.source_path}); start centroid ({a.start_centroid[0]:.3f}, "
-          f"{a.start_centroid[1]:.3f}) -> goal ({a.goal[0]:.3f}, {a.goal[1]:.3f}); "
-          f"robot radius {FOOTBOT_RADIUS:.3f} m")
-    for label, p in ((f"A* (grid {resolution:g} m)", astar), ("geodesic", geo)):
-        print(f"{label}: {p.length:.3f} m, {len(p.points)} points")
-        print("  " + " ".join(f"({x:.3f}, {y:.3f})" for x, y in p.points))
-    return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m runtime.view.picture {show,path} ...`` (the fsmlang CLI wires these itself)."""
-    ap = argparse.ArgumentParser(prog="python -m runtime.view.picture")
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    sp = sub.add_parser("show", help="draw an arena to PNG")
-    sp.add_argument("arena")
-    sp.add_argument("out")
-    sp.add_argument("--no-paths", action="store_true")
-    sp.add_argument("--scale", type=float, default=100)
-    pp = sub.add_parser("path", help="A* and geodesic start-to-goal paths")
-    pp.add_argument("arena")
-    pp.add_argument("--json", action="store_true")
-    pp.add_argument("--resolution", type=float, default=0.05)
-    args = ap.parse_args(argv)
-    if args.cmd == "show":
-        return show(args.arena, args.out, with_paths=not args.no_paths, scale=args.scale)
-    return path(args.arena, as_json=args.json, resolution=args.resolution)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+def arena_picture(arena: Arena, with_paths: bool = True, scale: float = 100) -> Image.Image:
+    """The arena drawn, with the A* path (red) and the geodesic (dashed black) unless not
+    ``with_paths``; the title gives their lengths."""
+    if not with_paths:
+        return render_arena(arena, scale, title=arena.name)
+    astar, geo = astar_path(arena), geodesic_path(arena)
+    title = f"{arena.name}   A* {astar.length:.2f} m (red)   geodesic {geo.length:.2f} m (dashed)"
+    img = render_arena(arena, scale, title=title)
+    draw_path(img, arena, astar, scale, ASTAR, width=max(2, round(scale / 40)))
+    draw_path(img, arena, geo, scale, GEODESIC, width=max(1, round(scale / 60)), dashed=True)
+    draw_landmarks(img, arena, scale)  # markers on top of the paths
+    return img
