@@ -70,4 +70,12 @@ def simulate(behavior: StateGraph | str | os.PathLike, arena: Arena | str | os.P
                  trace_every if trace else None, progress, hold_ticks)
 
 
-__all__ = ["Trace", "load_trace", "simulate"]
+def __getattr__(name: str):
+    if name == "Run":  # imported on first use: `import runtime` loads no physics
+        from runtime.sim.simulate import Run
+
+        return Run
+    raise AttributeError(f"module 'runtime' has no attribute {name!r}")
+
+
+__all__ = ["Run", "Trace", "load_trace", "simulate"]

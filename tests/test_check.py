@@ -1,8 +1,8 @@
 """The checker's rules and messages beyond the golden files, the codes table, and the language
-reference (in README.md) kept current with the catalogue and the codes.
+reference (docs/language.md) kept current with the catalogue and the codes.
 
 `UPDATE_GOLDEN=1 python -m pytest tests/test_check.py` rewrites the generated tables of
-README.md (between its `BEGIN GENERATED` / `END GENERATED` markers).
+docs/language.md (between its `BEGIN GENERATED` / `END GENERATED` markers).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from fsmlang.diagnostics import (
 from fsmlang.syntax import Span
 
 ROOT = Path(__file__).resolve().parent.parent
-DOC = ROOT / "README.md"  # the language reference lives in the README
+DOC = ROOT / "docs" / "language.md"  # the language reference
 UPDATE = bool(os.environ.get("UPDATE_GOLDEN"))
 TWO = "state A initial {\n  led red\n}\nstate B {\n  led blue\n}\n"
 

@@ -1,0 +1,266 @@
+"""Measured results: run each chosen section's commands and rewrite that section of
+docs/results.md, between its `<!-- BEGIN RESULTS: name -->` and `<!-- END RESULTS: name -->`
+markers. Other sections are left as they are.
+
+    python benchmarks/results.py                  # the quick sections: main, arenas, check, bench
+    python benchmarks/results.py main bench       # only these
+    python benchmarks/results.py table3 faults    # the sweeps: 240 and 20 trials, long
+
+Every section states the date, the exact commands, the machine and the figures. Commands run
+from the repository root with the Python running this script (its `fsmlang` script).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from importlib import metadata
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PAGE = ROOT / "docs" / "results.md"
+MAIN_BEHAVIORS = ["behaviors/subgoal.fsm", "behaviors/subgoal_task_allocation.fsm"]
+LIBRARIES = ["numpy", "numba", "pymunk", "shapely", "scipy"]
+
+HEADER = """# Measured results
+
+Every figure on this page was written by `python benchmarks/results.py SECTION...`, which runs
+the commands shown in each section and rewrites that section only (with no SECTION: main,
+arenas, check and bench, a few minutes; `table3` and `faults` are long sweeps). Do not edit
+between the markers; rerun the section instead. Figures from different machines, or from one
+machine at different times, are not comparable (see [performance.md](performance.md)).
+"""
+TITLES = {
+    "main": "The main job: one trial of each shipped controller",
+    "arenas": "Arenas: A* and geodesic lengths",
+    "check": "`fsmlang check` on a large controller",
+    "bench": "Simulator throughput",
+    "table3": "The paper's Table III",
+    "faults": "Fault tolerance",
+}
+QUICK = ["main", "arenas", "check", "bench"]
+
+
+# --------------------------------------------------------------------------- running commands
+
+
+def fsmlang() -> str:
+    """The `fsmlang` script of the Python running this file."""
+    script = Path(sys.executable).with_name("fsmlang")
+    return str(script) if script.exists() else "fsmlang"
+
+
+def run(argv: list[str], env: dict | None = None) -> tuple[str, float]:
+    """Run a command from the repository root; its stdout and its wall time in seconds."""
+    shown = " ".join(["fsmlang" if a == fsmlang() else a for a in argv])
+    print(f"$ {shown}", file=sys.stderr, flush=True)
+    start = time.perf_counter()
+    done = subprocess.run(argv, cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
+    wall = time.perf_counter() - start
+    if done.returncode not in (0, 1):  # 1: a sweep or simulation that found something
+        sys.exit(f"`{shown}` failed with exit status {done.returncode}")
+    return done.stdout, wall
+
+
+def machine() -> str:
+    versions = ", ".join(f"{name} {_version(name)}" for name in LIBRARIES)
+    commit = _git("rev-parse", "--short", "HEAD")
+    if commit and subprocess.run(["git", "diff-index", "--quiet", "HEAD", "--"], cwd=ROOT,
+                                 capture_output=True).returncode:
+        commit += " with local changes"
+    load = f", load average {os.getloadavg()[0]:.2f} at the start" if hasattr(os, "getloadavg") else ""
+    return (f"{os.cpu_count()} CPUs{load}, {platform.platform()}, Python {platform.python_version()}; "
+            f"{versions}; fsmlang {_version('fsmlang')}" + (f", commit {commit}" if commit else ""))
+
+
+def _version(name: str) -> str:
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def _git(*args: str) -> str:
+    try:
+        done = subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True)
+    except OSError:
+        return ""
+    return done.stdout.strip() if done.returncode == 0 else ""
+
+
+def utc_now() -> str:
+    return subprocess.run(["date", "-u"], capture_output=True, text=True).stdout.strip()
+
+
+def section(commands: list[str], body: str, note: str = "") -> str:
+    lines = ["```sh", *commands, "```", ""]
+    if note:
+        lines += [note, ""]
+    return "\n".join(lines) + "\n" + body.strip() + "\n"
+
+
+def table(headers: list[str], rows: list[list]) -> str:
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    lines += ["| " + " | ".join("–" if v is None else str(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- sections
+
+
+def main_job() -> str:
+    """One trial of each shipped controller, as `fsmlang simulate B --json` runs it; the first
+    once more with empty kernel and parser caches, as on a fresh machine."""
+    rows, commands = [], []
+    for behavior in MAIN_BEHAVIORS:
+        argv = [fsmlang(), "simulate", behavior, "--json"]
+        commands.append(f"fsmlang simulate {behavior} --json")
+        out, wall = run(argv)
+        s = json.loads(out)
+        rows.append([behavior, s["arena"], s["robots"], s["seed"], "yes" if s["formed"] else "no",
+                     s["formation_tick"], _m(s["path_length_m"]), s["ticks"],
+                     round(s["active_robot_seconds"]), s["engaged_robots"],
+                     f"{s['wall_seconds']:.1f}", f"{wall:.1f}"])
+    with tempfile.TemporaryDirectory() as cold:
+        env = dict(os.environ, NUMBA_CACHE_DIR=f"{cold}/numba", XDG_CACHE_HOME=f"{cold}/xdg")
+        behavior = MAIN_BEHAVIORS[0]
+        commands.append(f"NUMBA_CACHE_DIR=$(mktemp -d) XDG_CACHE_HOME=$(mktemp -d) "
+                        f"fsmlang simulate {behavior} --json")
+        out, wall = run([fsmlang(), "simulate", behavior, "--json"], env)
+        s = json.loads(out)
+    headers = ["behaviour", "arena", "robots", "seed", "formed", "formation tick", "path (m)",
+               "ticks", "active robot-s", "engaged robots", "simulation (s)", "whole command (s)"]
+    body = table(headers, rows)
+    body += (f"\n\nWith empty caches (the first run on a machine, while numba compiles the "
+             f"kernels and lark builds the parser tables) the first command took "
+             f"{wall:.1f} s in all ({s['wall_seconds']:.1f} s of simulation).\n")
+    note = ("*simulation*: the summary's `wall_seconds` (the ticks); *whole command*: the "
+            "process from start to exit, imports included. Ticks are 0.1 s of simulated time.")
+    return section(commands, body, note)
+
+
+def arenas() -> str:
+    names = sorted(p.stem for p in (ROOT / "arenas").glob("*.toml"))
+    order = {"open": 0, "obstacle": 1, "complex": 2}
+    names.sort(key=lambda n: (order.get(n.rstrip("0123456789"), 3), n))
+    rows, commands = [], []
+    for name in names:
+        out, _ = run([fsmlang(), "arena", "path", name, "--json"])
+        p = json.loads(out)
+        rows.append([name, _m(p["astar"]["length_m"]), _m(p["geodesic"]["length_m"]),
+                     f"{p['astar']['length_m'] / p['geodesic']['length_m']:.3f}"])
+        commands.append(f"fsmlang arena path {name} --json")
+    body = table(["arena", "A* (m)", "geodesic (m)", "A* / geodesic"], rows)
+    note = ("A*: 8-connected grid, 5 cm cells, obstacles inflated by the foot-bot's radius, from "
+            "the start area's centroid to the goal. Geodesic: the exact shortest path.")
+    return section(commands, body, note)
+
+
+def check() -> str:
+    out, _ = run([sys.executable, "benchmarks/check_bench.py"])
+    return section(["python benchmarks/check_bench.py"], "```\n" + out.strip() + "\n```")
+
+
+def bench() -> str:
+    out, _ = run([fsmlang(), "bench", "--robots", "100,1000", "--ticks", "600", "--json"])
+    results = json.loads(out)
+    phases = list(results[0]["ms_per_tick"])
+    rows = [[r["robots"], r["ticks"], f"{r['robot_steps_per_second']:,}",
+             f"{r['real_time_factor']:.1f}", *(f"{r['ms_per_tick'][k]:.2f}" for k in phases)]
+            for r in results]
+    headers = ["robots", "ticks", "robot-steps/s", "× real time", *(f"{k} (ms/tick)" for k in phases)]
+    note = ("The paper's controller in an open arena at the paper's density; camera 1 m, "
+            "range-and-bearing 3 m with line of sight, 10 physics substeps "
+            "(see [performance.md](performance.md)).")
+    return section(["fsmlang bench --robots 100,1000 --ticks 600 --json"], table(headers, rows), note)
+
+
+def sweep(spec: str, out_dir: str, extra: list[str] | None = None) -> tuple[str, str]:
+    """Run (or resume) a sweep into out_dir; its command and its table.md, headings demoted."""
+    extra = extra or []
+    argv = [fsmlang(), "experiment", spec, *extra, "--out", out_dir, "--workers", "2", "--quiet",
+            "--resume"]
+    run(argv)
+    text = (ROOT / out_dir / "table.md").read_text()
+    text = re.sub(r"^(#+) ", lambda m: "#" * (len(m.group(1)) + 2) + " ", text, flags=re.M)
+    return " ".join(["fsmlang", *argv[1:]]), text
+
+
+def table3() -> str:
+    command, text = sweep("experiments/paper.toml", "out/results-paper")
+    note = ("Definitions: [experiments.md](experiments.md#table-iii). `--resume` continues a "
+            "stopped sweep; trials already stored for the same controllers are not rerun.")
+    return section([command], text, note)
+
+
+def faults() -> str:
+    c1, t1 = sweep("experiments/fault_tolerance.toml", "out/results-faults")
+    c2, t2 = sweep("experiments/fault_tolerance.toml", "out/results-faults-hard",
+                   ["--arenas", "obstacle1,complex1"])
+    note = "10% of the robots fail (stop, go dark, fall silent) at random ticks in the first 10,000."
+    return section([c1, c2], t1 + "\n" + t2, note)
+
+
+SECTIONS = {"main": main_job, "arenas": arenas, "check": check, "bench": bench,
+            "table3": table3, "faults": faults}
+
+
+def _m(v) -> str | None:
+    return None if v is None else f"{v:.3f}"
+
+
+# --------------------------------------------------------------------------- the page
+
+
+def markers(name: str) -> tuple[str, str]:
+    return f"<!-- BEGIN RESULTS: {name} -->", f"<!-- END RESULTS: {name} -->"
+
+
+def not_generated(name: str) -> str:
+    return f"not generated yet: python benchmarks/results.py {name}\n"
+
+
+def write_section(page: str, name: str, content: str) -> str:
+    begin, end = markers(name)
+    block = f"{begin}\n{content.rstrip()}\n{end}"
+    pattern = re.compile(re.escape(begin) + r".*?" + re.escape(end), re.S)
+    if pattern.search(page):
+        return pattern.sub(lambda _: block, page)
+    return page.rstrip() + f"\n\n## {TITLES[name]}\n\n{block}\n"
+
+
+def page_skeleton() -> str:
+    """The page with every section present, for a first run."""
+    page = HEADER
+    for name in SECTIONS:
+        page = write_section(page, name, not_generated(name))
+    return page
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("sections", nargs="*", metavar="SECTION",
+                    help=f"any of {', '.join(SECTIONS)} (default: {' '.join(QUICK)})")
+    args = ap.parse_args(argv)
+    chosen = args.sections or QUICK
+    unknown = [s for s in chosen if s not in SECTIONS]
+    if unknown:
+        ap.error(f"unknown section(s) {', '.join(unknown)}; choose from {', '.join(SECTIONS)}")
+    for name in chosen:
+        measured = f"Measured {utc_now()} on {machine()}."  # before the run: its load average
+        content = measured + "\n\n" + SECTIONS[name]()
+        page = PAGE.read_text() if PAGE.exists() else page_skeleton()
+        PAGE.write_text(write_section(page, name, content).rstrip() + "\n")
+        print(f"wrote the `{name}` section of {PAGE.relative_to(ROOT)}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
