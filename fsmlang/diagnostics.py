@@ -114,10 +114,6 @@ def source_lines(text: str) -> list[str]:
     return [line[:-1] if line.endswith("\r") else line for line in lines]
 
 
-def sort_key(d: Diagnostic):
-    return (d.span.path, d.span.line, d.span.column, d.code)
-
-
 def has_errors(diagnostics) -> bool:
     return any(d.severity == "error" for d in diagnostics)
 

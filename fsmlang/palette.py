@@ -35,7 +35,6 @@ LANDMARKS: dict[str, tuple[int, int, int]] = {
 
 COLOUR_INDEX: dict[str, int] = {name: i for i, name in enumerate(COLOURS)}
 TARGET_INDEX: dict[str, int] = {**COLOUR_INDEX, **{n: len(COLOURS) + i for i, n in enumerate(LANDMARKS)}}
-TARGET_NAMES: list[str] = list(TARGET_INDEX)
 OFF = COLOUR_INDEX["black"]
 GOAL = TARGET_INDEX["goal"]
 NEST = TARGET_INDEX["nest"]

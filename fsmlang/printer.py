@@ -9,10 +9,6 @@ _PRECEDENCE = {"or": 1, "and": 2, "==": 4, "!=": 4, "<": 4, "<=": 4, ">": 4, ">=
                "+": 6, "-": 6, "*": 7, "/": 7}
 
 
-def _type(name: str) -> t.Type:
-    return t.TYPE_NAMES.get(name) or next((t.quantity(d) for d, n in t.DIM_NAMES.items() if n == name), t.NUMBER)
-
-
 def expr_text(e: m.Expr, parent: int = 0) -> str:
     if isinstance(e, m.Const):
         if e.targets:
@@ -21,7 +17,7 @@ def expr_text(e: m.Expr, parent: int = 0) -> str:
             return "true" if e.value else "false"
         if e.value is None:
             return "?"
-        return t.format_quantity(e.value, _type(e.type))
+        return t.format_quantity(e.value, t.type_named(e.type))
     if isinstance(e, m.Ref):
         return e.name
     if isinstance(e, m.Call):

@@ -17,9 +17,6 @@ class Span:
     end_line: int
     end_column: int
 
-    def to(self, other: Span) -> Span:
-        return Span(self.path, self.line, self.column, other.end_line, other.end_column)
-
 
 # ---- expressions ------------------------------------------------------------------------------
 

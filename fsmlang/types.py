@@ -96,6 +96,14 @@ TYPE_NAMES: dict[str, Type] = {
     "target": TARGET,
 }
 
+
+
+def type_named(name: str) -> Type:
+    """The type a StateGraph names (``Expr.type``): a declarable type, or any quantity by its
+    dimension's name (``area``); a plain number otherwise."""
+    return TYPE_NAMES.get(name) or next((quantity(d) for d, n in DIM_NAMES.items() if n == name), NUMBER)
+
+
 # unit as written -> (type, factor to SI)
 UNITS: dict[str, tuple[Type, float]] = {
     "mm": (LENGTH, 0.001),

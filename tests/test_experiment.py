@@ -141,7 +141,7 @@ def test_cli_options_override_the_spec(tmp_path):
 # --------------------------------------------------------------------------- executors
 
 
-def test_same_rows_serial_pool_and_dask(tmp_path):
+def test_same_rows_serial_and_pool(tmp_path):
     spec = write_spec(tmp_path, behaviors=(TA,))  # 2 arenas x 1 robot count x 2 trials
     serial = run_sweep(plan_for(spec, tmp_path / "serial"), workers=1, progress=False)
     assert serial.ran == 4 and not serial.failed
@@ -154,10 +154,15 @@ def test_same_rows_serial_pool_and_dask(tmp_path):
     csv_lines = (tmp_path / "serial" / "trials.csv").read_text().splitlines()
     assert len(csv_lines) == 5 and csv_lines[0].startswith("behavior,")
     assert "path_intact" in csv_lines[0].split(",")
-    if not HAVE_DASK:
-        pytest.skip("dask/distributed not installed: serial and pool compared only")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not HAVE_DASK, reason="dask/distributed not installed")
+def test_same_rows_on_a_dask_cluster(tmp_path):
     from distributed import LocalCluster
 
+    spec = write_spec(tmp_path, behaviors=(TA,))
+    serial = run_sweep(plan_for(spec, tmp_path / "serial"), workers=1, progress=False)
     with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
         address = "dask://" + cluster.scheduler_address.removeprefix("tcp://")
         dask = run_sweep(plan_for(spec, tmp_path / "dask"), executor=address, progress=False)

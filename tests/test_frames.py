@@ -220,9 +220,11 @@ def test_mp4_without_the_extra(tmp_path, monkeypatch):
         fr.write_mp4(synthetic_trace(), tmp_path / "run.mp4")
 
 
-def test_write_video_by_suffix(tmp_path):
+def test_write_replay_by_suffix(tmp_path):
+    from runtime.view.replay import write_replay
+
     tr = synthetic_trace()
-    assert fr.write_video(tr, tmp_path / "a.gif", every=10, scale=30).stat().st_size > 0
-    assert Image.open(fr.write_video(tr, tmp_path / "a.png", scale=30)).size == fr.FrameRenderer(tr, 30).size
+    assert write_replay(tr, tmp_path / "a.gif", every=10, scale=30).stat().st_size > 0
+    assert Image.open(write_replay(tr, tmp_path / "a.png", scale=30)).size == fr.FrameRenderer(tr, 30).size
     with pytest.raises(ValueError, match="gif"):
-        fr.write_video(tr, tmp_path / "a.avi")
+        write_replay(tr, tmp_path / "a.avi")

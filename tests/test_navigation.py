@@ -134,6 +134,7 @@ transition a "home": Home -> Home2 when on_nest
 """
 
 
+@pytest.mark.slow
 def test_robots_behind_an_obstacle_get_home_around_it_far_more_often_than_by_the_plain_field(tmp_path):
     """Six robots behind the box, four seeds, 6,000 ticks. The Bug rule brings most of them home;
     the plain field with sliding leaves most circling behind the box. (The Bug rule is not

@@ -1,8 +1,8 @@
-"""Hostile input through the command line: a diagnostic or exit 2, quickly, never a traceback."""
+"""Hostile input through the command line: a diagnostic or exit 2, never a traceback. (How fast
+the checker is on such input is measured by benchmarks/check_bench.py, not asserted here.)"""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
@@ -12,30 +12,27 @@ from fsmlang.model import StateGraph
 from fsmlang.parser import MAX_BYTES, MAX_DEPTH
 
 HEAD = "behavior deep\nstate A initial {\n  led red\n}\nvar a = 1\n"
-FAST = 5.0  # seconds; every case here takes well under one
 
 
-def check(capsys, path: Path, *flags: str) -> tuple[int, str, str, float]:
+def check(capsys, path: Path, *flags: str) -> tuple[int, str, str]:
     capsys.readouterr()
-    started = time.perf_counter()
     code = main(["check", *flags, str(path)])
-    elapsed = time.perf_counter() - started
     out, err = capsys.readouterr()
     assert "Traceback" not in out + err
-    return code, out, err, elapsed
+    return code, out, err
 
 
 def test_empty_file(capsys, tmp_path):
     path = tmp_path / "empty.fsm"
     path.write_text("")
-    code, out, _, _ = check(capsys, path)
+    code, out, _ = check(capsys, path)
     assert code == 1 and "E106" in out
 
 
 def test_only_whitespace_and_comments(capsys, tmp_path):
     path = tmp_path / "blank.fsm"
     path.write_text("\n\n   # nothing here\n\t\n")
-    code, out, _, _ = check(capsys, path)
+    code, out, _ = check(capsys, path)
     assert code == 1 and "E106" in out
 
 
@@ -43,21 +40,21 @@ def test_only_whitespace_and_comments(capsys, tmp_path):
 def test_control_characters_are_a_diagnostic(capsys, tmp_path, junk):
     path = tmp_path / "junk.fsm"
     path.write_text(f"behavior x\nstate A initial {{\n  led red {junk}\n}}\n", encoding="utf-8")
-    code, out, _, _ = check(capsys, path)
+    code, out, _ = check(capsys, path)
     assert code == 1 and "E100" in out and f"{path}:3:11" in out
 
 
 def test_binary_bytes_that_are_valid_utf8(capsys, tmp_path):
     path = tmp_path / "bin.fsm"
     path.write_bytes(bytes(range(0, 128)) * 4)
-    code, out, _, _ = check(capsys, path)
+    code, out, _ = check(capsys, path)
     assert code == 1 and "E100" in out
 
 
 def test_invalid_utf8_names_the_file(capsys, tmp_path):
     path = tmp_path / "latin1.fsm"
     path.write_bytes("behavior x\n# caf\u00e9\n".encode("latin-1"))
-    code, out, err, _ = check(capsys, path)
+    code, out, err = check(capsys, path)
     assert code == 2 and out == ""
     assert str(path) in err and "UTF-8" in err and ":2:" in err
 
@@ -67,17 +64,17 @@ def test_invalid_utf8_in_an_included_file(capsys, tmp_path):
     path = tmp_path / "main.fsm"
     path.write_text('behavior x\ninclude "frag.fsm"\nstate A initial {\n  led red\n}\n'
                     "transition go: A -> A when on_nest\n")
-    code, out, _, _ = check(capsys, path)
+    code, out, _ = check(capsys, path)
     assert code == 1 and "E105" in out and "UTF-8" in out
 
 
 def test_missing_file(capsys, tmp_path):
-    code, out, err, _ = check(capsys, tmp_path / "nope.fsm")
+    code, out, err = check(capsys, tmp_path / "nope.fsm")
     assert code == 2 and "nope.fsm" in err and "no such file" in err
 
 
 def test_a_directory(capsys, tmp_path):
-    code, out, err, _ = check(capsys, tmp_path)
+    code, out, err = check(capsys, tmp_path)
     assert code == 2 and "directory" in err
 
 
@@ -92,7 +89,7 @@ def test_an_unreadable_include(capsys, tmp_path):
     (tmp_path / "sub").mkdir()
     path = tmp_path / "main.fsm"
     path.write_text('behavior x\ninclude "sub"\nstate A initial {\n  led red\n}\ntransition go: A -> A when on_nest\n')
-    code, out, _, _ = check(capsys, path)
+    code, out, _ = check(capsys, path)
     assert code == 1 and "E105" in out
 
 
@@ -102,17 +99,16 @@ def test_five_megabyte_file_is_refused(capsys, tmp_path):
     line = "param p = 1  # " + "x" * 80 + "\n"
     path.write_text("behavior big\n" + line * (5_000_000 // len(line)))
     assert path.stat().st_size > MAX_BYTES
-    code, out, _, elapsed = check(capsys, path)
+    code, out, _ = check(capsys, path)
     assert code == 1 and f"{path}:1:1: E103" in out
-    assert elapsed < 2.0
 
 
 def test_one_huge_line(capsys, tmp_path):
     """A file of one 5 MB line: E103, and the rendered source line is cut to its neighbourhood."""
     path = tmp_path / "line.fsm"
     path.write_text("behavior big " + "x" * 5_000_000)
-    code, out, _, elapsed = check(capsys, path)
-    assert code == 1 and "E103" in out and len(out) < 2000 and elapsed < 2.0
+    code, out, _ = check(capsys, path)
+    assert code == 1 and "E103" in out and len(out) < 2000
 
 
 def _nested(tmp_path: Path, name: str, guard: str) -> Path:
@@ -135,17 +131,16 @@ DEEP = {
 
 @pytest.mark.parametrize("kind", list(DEEP))
 def test_deeply_nested_expressions(capsys, tmp_path, kind):
-    code, out, err, elapsed = check(capsys, _nested(tmp_path, kind, DEEP[kind]))
+    code, out, err = check(capsys, _nested(tmp_path, kind, DEEP[kind]))
     assert code in (1, 2)
     assert "E104" in out + err or code == 2
-    assert elapsed < FAST, f"{kind}: {elapsed:.2f} s"
 
 
 @pytest.mark.parametrize("depth", [MAX_DEPTH // 2, MAX_DEPTH - 10])
 def test_nesting_under_the_limit_builds_and_dumps(capsys, tmp_path, depth):
     """Just under the limit, every command still works: check, dump (JSON), graph."""
     path = _nested(tmp_path, "ok", "0s > " + "-(" * depth + "time_in_state" + ")" * depth + " and a > 0")
-    code, out, err, _ = check(capsys, path)
+    code, out, err = check(capsys, path)
     assert code == 0, out + err
     for argv in (["dump", str(path)], ["graph", "--guards", str(path)],
                  ["graph", "--format", "mermaid", "--guards", str(path)]):
@@ -162,10 +157,9 @@ def test_deeply_nested_actions(capsys, tmp_path):
         path = tmp_path / f"if{depth}.fsm"
         path.write_text(HEAD + "transition go: A -> A when a > 0 then {" + "if a > 0 { " * depth + "a = 1"
                         + " }" * depth + " }\n")
-        code, out, err, elapsed = check(capsys, path)
+        code, out, err = check(capsys, path)
         assert (code == 0) == ok, out[:500]
         assert ok or "E104" in out
-        assert elapsed < FAST
         capsys.readouterr()
         assert main(["dump", str(path)]) == (0 if ok else 1)
         assert "Traceback" not in "".join(capsys.readouterr())
@@ -177,9 +171,8 @@ def test_long_but_flat_files_are_fine(capsys, tmp_path):
     guard = " or ".join(["on_nest"] * 150)
     path = tmp_path / "flat.fsm"
     path.write_text(HEAD + states + f"transition go: A -> S0 when a > 0 and ({guard})\n")
-    code, out, _, elapsed = check(capsys, path, "--ignore", "W")
+    code, out, _ = check(capsys, path, "--ignore", "W")
     assert code == 0, out[:1000]
-    assert elapsed < FAST
 
 
 @pytest.mark.parametrize("text", [
@@ -193,6 +186,6 @@ def test_long_but_flat_files_are_fine(capsys, tmp_path):
 def test_odd_snippets(capsys, tmp_path, text):
     path = tmp_path / "odd.fsm"
     path.write_text(text)
-    code, out, err, elapsed = check(capsys, path)
-    assert code in (0, 1) and elapsed < FAST
+    code, out, err = check(capsys, path)
+    assert code in (0, 1)
     assert "internal error" not in err

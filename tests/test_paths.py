@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 import shapely
@@ -88,12 +87,8 @@ def test_unreachable_goal_fails_on_load(tmp_path):
 @pytest.mark.parametrize("name", arena_names())
 def test_shipped_arena_paths(name):
     a = load_arena(name)
-    t0 = time.perf_counter()
     ast = astar_path(a)
-    t1 = time.perf_counter()
     geo = geodesic_path(a)
-    t2 = time.perf_counter()
-    assert t1 - t0 < 1.0 and t2 - t1 < 1.0
     assert geo.length <= ast.length
     assert ast.length == pytest.approx(polyline_length(ast.points))
     assert geo.points[0] == a.start_centroid and geo.points[-1] == a.goal

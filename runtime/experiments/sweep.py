@@ -139,6 +139,10 @@ def _execute(conn, plan, pending, skipped, workers, executor, progress, log, tri
                         formed += bool(summary["formed"])
                     bar.update(1)
                     bar.set_postfix(formed=f"{formed}/{ran}", refresh=False)
+                # a signal whose KeyboardInterrupt was swallowed where Python cannot raise it (a
+                # callback, a finaliser, compiled code) still stops the sweep here
+                if _STOP["requested"]:
+                    raise KeyboardInterrupt
         finally:
             for fut in inflight:
                 fut.cancel()

@@ -244,10 +244,6 @@ class Arena(BaseModel):
 
     # -- shapely views -------------------------------------------------------------------
     @property
-    def bounds_polygon(self) -> Polygon:
-        return self._cached("box", lambda: box(0.0, 0.0, self.width, self.height))
-
-    @property
     def nest_polygon(self) -> Polygon:
         return self._cached("nest", lambda: _prepared(Polygon(self.nest)))
 

@@ -25,7 +25,6 @@ import numpy as np
 
 from fsmlang import catalogue, palette
 from fsmlang import model as m
-from fsmlang.printer import expr_text
 from runtime.sim import kernels, primitives
 from runtime.sim.steering import wheel_speeds
 
@@ -235,8 +234,9 @@ class Program:
         # ticks) belong to their call site: each site draws its own numbers, keeps its own state.
         random = spec.per_site
         stream = {"stream": e.site} if random else {}
-        # Identical calls in several states share one value; random ones keep their site.
-        site = (e.site,) if random else expr_text(e)
+        # Identical calls in several states share one value (the call itself, exactly, is the
+        # key); random ones keep their site.
+        site = (e.site,) if random else e.model_dump_json()
         args = [(name, fn, pred_args.get(name)) for name, fn in arg_fns.items()]
 
         def whole(run, robots):

@@ -380,12 +380,7 @@ class Sensing:
         return percepts
 
 
-def ray_angles_world(heading: np.ndarray) -> np.ndarray:
-    """(N, 24) world-frame angles of each robot's rays/light sensors."""
-    return np.asarray(heading, dtype=np.float64)[:, None] + SENSOR_ANGLES[None, :]
-
-
 __all__ = [
     "FOOTBOT_RADIUS", "SENSOR_ANGLES", "Percepts", "Sensing", "edge_grid", "light_readings",
-    "nest_beacon", "proximity_distance", "proximity_reading", "ray_angles_world", "wrap",
+    "nest_beacon", "proximity_distance", "proximity_reading", "wrap",
 ]

@@ -137,7 +137,6 @@ class World:
         ids = np.frombuffer(self._read.int_buf(), dtype=np.uintp).copy()
         index = {b.id: i for i, b in enumerate(self._bodies)}
         rec_robot = np.array([index.get(int(x), -1) for x in ids], dtype=np.int64)
-        self._rec_robot = rec_robot
         self._rec_is_robot = rec_robot >= 0
         self._robot_rec = np.empty(self.n, dtype=np.int64)
         self._robot_rec[rec_robot[self._rec_is_robot]] = np.flatnonzero(self._rec_is_robot)
@@ -208,8 +207,3 @@ class World:
             self.alive[i] = False
         self.leds[idx] = palette.OFF
         self._map_records()
-
-    def real_time_factor(self) -> float:
-        """Simulated seconds per wall second spent in :meth:`step` / :meth:`sense` so far."""
-        spent = sum(self.timings.values())
-        return self.tick * self.config.tick / spent if spent > 0 else math.inf

@@ -449,16 +449,3 @@ def write_mp4(trace: Trace | str | Path, out: str | Path, fps: float = 30, every
     finally:
         writer.close()
     return Path(out)
-
-
-def write_video(trace: Trace | str | Path, out: str | Path, **kw) -> Path:
-    """:func:`write_gif`, :func:`write_mp4` or (``.png``) :func:`save_frame_png` of the last
-    record, by ``out``'s suffix."""
-    suffix = Path(out).suffix.lower()
-    if suffix == ".gif":
-        return write_gif(trace, out, **kw)
-    if suffix == ".mp4":
-        return write_mp4(trace, out, **kw)
-    if suffix == ".png":
-        return save_frame_png(trace, kw.pop("frame", -1), out, **kw)
-    raise ValueError(f"{out}: write .gif, .mp4 or .png")
