@@ -7,7 +7,7 @@ or files.
 
 Every subcommand is a row of :data:`COMMANDS`: its name, what it does, and the module holding
 its two functions, ``NAME_arguments(parser)`` (the options) and ``NAME(args) -> int`` (the
-work). Modules are imported when the parser is built, so they import their heavy dependencies
+work); ``module:FUNCTION`` names them ``FUNCTION_arguments`` and ``FUNCTION`` instead. Modules are imported when the parser is built, so they import their heavy dependencies
 inside ``NAME``: ``fsmlang check`` loads no physics.
 """
 
@@ -28,6 +28,8 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("dump", "print the validated state graph as JSON", "fsmlang.commands"),
     ("schema", "print the JSON Schema of the state graph", "fsmlang.commands"),
     ("codes", "list every diagnostic code", "fsmlang.commands"),
+    ("fmt", "lay out .fsm files canonically (--check, --diff)", "fsmlang.format"),
+    ("lsp", "the .fsm language server, over stdio (needs fsmlang[lsp])", "fsmlang.editor.server:serve"),
     # the runtime
     ("simulate", "run one trial of a behaviour", "runtime.cli.simulate"),
     ("replay", "draw a trace: an HTML viewer, a GIF, an MP4 or a PNG frame", "runtime.cli.replay"),
@@ -42,14 +44,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fsmlang", description="Swarm-robot controllers as data.")
     parser.add_argument("--version", action="version", version=f"fsmlang {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, help_, module_name in COMMANDS:
+    for name, help_, where in COMMANDS:
+        module_name, _, function = where.partition(":")
         try:
             module = importlib.import_module(module_name)
         except ImportError:  # the runtime's dependencies are missing: the language still works
             continue
         p = sub.add_parser(name, help=help_)
-        getattr(module, f"{name}_arguments")(p)
-        p.set_defaults(run=getattr(module, name))
+        getattr(module, f"{function or name}_arguments")(p)
+        p.set_defaults(run=getattr(module, function or name))
     return parser
 
 
