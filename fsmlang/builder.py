@@ -25,7 +25,7 @@ from fsmlang.checks import Usage, run_checks
 from fsmlang.diagnostics import Diagnostic, has_errors, source_lines
 from fsmlang.errors import ReadError
 from fsmlang.expressions import Expressions, _suggest, signature
-from fsmlang.includes import Includes, read_source
+from fsmlang.includes import Includes, TooLarge, read_source
 from fsmlang.parser import parse
 
 FIELD_SIZES = {"u8": 1, "u16": 2, "flag": 1, "enum": 1}
@@ -76,7 +76,7 @@ class Builder(Expressions):
 
     # ---- the whole graph -----------------------------------------------------------------------
     def build(self, path: str, text: str) -> Compiled:
-        module, decls = self.includes.collect(path, text, ())
+        module, decls = self.includes.collect(path, text)
         if module is None:
             return Compiled(None, self.diags, self.sources, self.usage)
         header = module.header
@@ -427,7 +427,12 @@ def load(path: str | os.PathLike, text: str | None = None) -> Compiled:
     """Build the graph of the behaviour in ``path`` (``text`` given: don't read the file)."""
     path = os.fspath(path)
     if text is None:
-        text = read_source(path)
+        try:
+            text = read_source(path)
+        except TooLarge as err:
+            span = s.Span(path, 1, 1, 1, 2)
+            return Compiled(None, [Diagnostic("E103", str(err).removeprefix(f"{path}: "), span,
+                                              "split the controller with `include`")], {path: ""}, Usage())
     # Parsing and building allocate many small objects and free none of them meanwhile: the
     # cyclic garbage collector would only rescan them (a fifth of the time of a large file).
     collecting = gc.isenabled()

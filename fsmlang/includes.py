@@ -3,24 +3,49 @@
 ``include "common/path_formation.fsm"`` splices that file's declarations where the line
 stands; the path is relative to the including file. Each file is parsed once (a second
 include of it is E105) and read as UTF-8.
+
+What may be included is bounded, so that a file cannot make ``fsmlang check`` read what its
+author did not write: only regular files (no devices, FIFOs or folders), at most
+:data:`MAX_BYTES` each (read no further), inside the behaviour's project — the folder of the
+entry file, or the nearest folder above it that holds a ``.git`` or a ``pyproject.toml`` —
+and at most :data:`MAX_INCLUDE_DEPTH` includes deep. An absolute path, or one that leaves the
+project (by ``..`` or a link), is E105, and nothing of that file is read or shown.
 """
 
 from __future__ import annotations
 
 import os
+import stat
 from pathlib import Path
 
 from fsmlang import syntax as s
 from fsmlang.diagnostics import Diagnostic
 from fsmlang.errors import ReadError
-from fsmlang.parser import parse
+from fsmlang.parser import MAX_BYTES, parse
+
+MAX_INCLUDE_DEPTH = 32
+
+
+class TooLarge(ReadError):
+    """A file over :data:`MAX_BYTES` (E103 for the entry file, E105 for an include)."""
 
 
 def read_source(path: str) -> str:
+    """The text of a regular file of at most MAX_BYTES bytes; ReadError otherwise. A FIFO or
+    a device is refused before it is opened for reading (opening a FIFO would wait)."""
     try:
-        data = Path(path).read_bytes()
-    except OSError as err:
-        raise ReadError(f"cannot read {path}: {err.strerror or err}") from None
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            raise ReadError(f"{path}: not a regular file")
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as f:
+            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):  # swapped since: refuse it too
+                raise ReadError(f"{path}: not a regular file")
+            data = f.read(MAX_BYTES + 1)
+    except (OSError, ValueError) as err:  # ValueError: a NUL byte in the path
+        raise ReadError(f"cannot read {path}: {getattr(err, 'strerror', None) or err}") from None
+    if len(data) > MAX_BYTES:
+        raise TooLarge(f"{path}: larger than {MAX_BYTES:,} bytes, the limit for a controller "
+                       "(split it with `include`)")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as err:
@@ -28,14 +53,21 @@ def read_source(path: str) -> str:
         raise ReadError(f"{path}:{line}: not UTF-8 text (byte 0x{data[err.start]:02x} at offset {err.start})") from None
 
 
+def project_root(entry: str) -> Path:
+    """The folder a behaviour's includes must stay in (see the module docstring)."""
+    here = Path(os.path.abspath(entry)).parent.resolve()
+    for folder in (here, *here.parents):
+        if (folder / ".git").exists() or (folder / "pyproject.toml").is_file():
+            return folder
+    return here
 
-def _inside_cwd(p: Path) -> bool:
+
+def _shown(p: Path) -> str:
+    """A path as diagnostics name it: relative to the working folder when inside it."""
     try:
-        p.resolve().relative_to(Path.cwd().resolve())
-        return True
+        return str(p.relative_to(Path.cwd().resolve()))
     except ValueError:
-        return False
-
+        return os.path.normpath(p)
 
 
 class Includes:
@@ -46,14 +78,41 @@ class Includes:
         self.diags = diags
         self.sources = sources
         self.included: set[Path] = set()  # every file read so far, resolved
+        self.root: Path | None = None
 
     def error(self, code: str, message: str, span: s.Span, hint: str = "") -> None:
         self.diags.append(Diagnostic(code, message, span, hint))
 
-    def collect(self, path: str, text: str, seen: tuple[str, ...]) -> tuple[s.Module | None, list]:
-        """Parse ``path`` and return its module and its declarations with includes expanded."""
+    def collect(self, path: str, text: str) -> tuple[s.Module | None, list]:
+        """Parse the entry file ``path`` and return its module and its declarations with the
+        includes expanded in place."""
+        self.root = project_root(path)
+        module, decls = self._file(path, text)
+        if module is None:
+            return None, []
+        out = []
+        # expanded without recursion: a stack of (declarations left, depth), the file's first
+        stack = [(iter(decls), 0)]
+        while stack:
+            items, depth = stack[-1]
+            decl = next(items, None)
+            if decl is None:
+                stack.pop()
+            elif not isinstance(decl, s.Include):
+                out.append(decl)
+            elif depth >= MAX_INCLUDE_DEPTH:
+                self.error("E105", f"includes nested more than {MAX_INCLUDE_DEPTH} deep", decl.span,
+                           "include the fragments from one file instead of in a chain")
+            else:
+                included = self._include(decl)
+                if included:
+                    stack.append((iter(included), depth + 1))
+        return module, out
+
+    def _file(self, path: str, text: str) -> tuple[s.Module | None, list]:
+        """One file parsed: its module and its own declarations (includes not expanded)."""
         self.sources[path] = text
-        self.included.add(Path(path).resolve())
+        self.included.add(Path(os.path.abspath(path)).resolve())
         module, diags = parse(text, path)
         self.diags.extend(diags)
         if module is None:
@@ -63,22 +122,38 @@ class Includes:
             if isinstance(decl, s.Header):
                 self.error("E106", "a `behavior` or `fragment` header must be the first line", decl.span,
                            "move it to the top of the file")
-            elif isinstance(decl, s.Include):
-                joined = Path(path).parent / decl.path
-                target = str(joined.resolve().relative_to(Path.cwd().resolve())) \
-                    if _inside_cwd(joined) else os.path.normpath(joined)
-                # compared resolved: `../x/a.fsm` from x/a.fsm is a.fsm itself, wherever the cwd is
-                if target in seen or target in self.sources or joined.resolve() in self.included:
-                    self.error("E105", f"`{decl.path}` is already included", decl.span,
-                               "include each file once; remove this line")
-                    continue
-                try:
-                    sub_text = read_source(target)
-                except ReadError as err:
-                    self.error("E105", str(err), decl.span, "the path is relative to this file")
-                    continue
-                _, sub = self.collect(target, sub_text, seen + (path,))
-                decls.extend(sub)
             else:
                 decls.append(decl)
         return module, decls
+
+    def _include(self, decl: s.Include) -> list | None:
+        """The declarations of the file ``decl`` names, or None with an E105 said."""
+        if "\x00" in decl.path or not decl.path.strip():
+            self.error("E105", "not a file name", decl.span, 'write a path like "common/part.fsm"')
+            return None
+        if os.path.isabs(decl.path):
+            self.error("E105", f"`{decl.path}` is an absolute path", decl.span,
+                       "include paths are relative to this file, inside its project")
+            return None
+        joined = Path(os.path.abspath(decl.span.path)).parent / decl.path
+        try:
+            resolved = joined.resolve()
+        except (OSError, RuntimeError) as err:  # a loop of links
+            self.error("E105", f"cannot follow `{decl.path}`: {err}", decl.span, "")
+            return None
+        if not resolved.is_relative_to(self.root):
+            self.error("E105", f"`{decl.path}` is outside this behaviour's project ({_shown(self.root)})",
+                       decl.span, "include only files inside the project folder")
+            return None
+        target = _shown(resolved)
+        if resolved in self.included or target in self.sources:
+            self.error("E105", f"`{decl.path}` is already included", decl.span,
+                       "include each file once; remove this line")
+            return None
+        try:
+            text = read_source(target)
+        except ReadError as err:
+            self.error("E105", str(err), decl.span, "the path is relative to this file")
+            return None
+        module, decls = self._file(target, text)
+        return decls if module is not None else None
