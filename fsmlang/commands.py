@@ -15,11 +15,13 @@ from fsmlang.builder import Compiled
 from fsmlang.builder import load as build
 from fsmlang.diagnostics import CODES, has_errors, render_json, render_sarif, render_text
 from fsmlang.errors import ReadError, UsageError
+from fsmlang.options import output_file
+from fsmlang.parser import MAX_BYTES
 
 
 def _read_compiled(path: str) -> Compiled:
     if path == "-":
-        return build("<stdin>", sys.stdin.read())
+        return build("<stdin>", sys.stdin.read(MAX_BYTES + 1))  # read no further than E103's limit
     if not Path(path).exists():
         raise ReadError(f"{path}: no such file")
     if Path(path).is_dir():
@@ -70,7 +72,7 @@ def check(args) -> int:
 
 def graph_arguments(p) -> None:
     p.add_argument("path", metavar="PATH")
-    p.add_argument("-o", "--output", metavar="OUT")
+    p.add_argument("-o", "--output", metavar="OUT", type=output_file)
     p.add_argument("--format", choices=["dot", "mermaid", "svg", "png"])
     p.add_argument("--guards", action="store_true", help="write each transition's guard on its edge")
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import fields
 from typing import TYPE_CHECKING, Any
 
 from runtime.sim.trace import Trace, load_trace
@@ -61,7 +62,13 @@ def simulate(behavior: StateGraph | str | os.PathLike, arena: Arena | str | os.P
             raise UsageError(f"params: `{name}` is a {known[name].type}, not {value!r}")
         else:
             values[name] = value
-    config = world if isinstance(world, WorldConfig) else WorldConfig(**(world or {}))
+    if isinstance(world, WorldConfig):
+        config = world
+    else:
+        unknown = sorted(set(world or {}) - {f.name for f in fields(WorldConfig)})
+        if unknown:
+            raise UsageError(f"world: WorldConfig has no field `{unknown[0]}`")
+        config = WorldConfig(**(world or {}))
     schedule = None
     if failures:
         f = failures if isinstance(failures, dict) else {"fraction": failures}

@@ -18,11 +18,14 @@ BEHAVIOR = "behaviors/subgoal.fsm"
 
 
 def _run(seed: int, tmp_path, name: str):
-    graph = load(BEHAVIOR).graph
+    from runtime.sim.simulate import trace_meta
+    from runtime.sim.world import WorldConfig
+
+    graph, arena = load(BEHAVIOR).graph, load_arena("obstacle1")
     trace = TraceWriter()
-    result = simulate(graph, load_arena("obstacle1"), 20, seed, max_ticks=150, trace=trace)
+    result = simulate(graph, arena, 20, seed, max_ticks=150, trace=trace)
     path = tmp_path / name
-    trace.save(path, {"summary": result.summary()})
+    trace.save(path, trace_meta(result, graph, arena, WorldConfig()))
     return load_trace(path)
 
 
@@ -75,7 +78,7 @@ def test_json_summary_has_the_documented_keys(capsys):
     (["--set", "subgoal_gap"], "NAME=VALUE"),
     (["--set", "subgoal_gap=sixty"], "subgoal_gap"),
     (["--arena", "nowhere"], "no such arena"),
-    (["--robots", "0"], "at least 1"),
+    (["--robots", "0"], "from 1 to 1000000"),
     (["--robots", "1000"], "cannot place 1000 robots"),
 ])
 def test_bad_simulate_input_is_exit_2_with_a_clear_message(argv, words, capsys):

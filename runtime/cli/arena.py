@@ -7,18 +7,19 @@ import json
 import sys
 
 from fsmlang.errors import UsageError
+from fsmlang.options import number, output_file
 
 
 def arena_arguments(p) -> None:
     sub = p.add_subparsers(dest="arena_command", required=True, metavar="ARENA_COMMAND")
     q = sub.add_parser("show", help="draw an arena to PNG")
     q.add_argument("arena")
-    q.add_argument("-o", "--output", default="arena.png")
+    q.add_argument("-o", "--output", default="arena.png", type=output_file)
     q.add_argument("--no-paths", action="store_true", help="leave out the A* and geodesic paths")
     q = sub.add_parser("path", help="A* (the paper's baseline) and the geodesic shortest path")
     q.add_argument("arena")
     q.add_argument("--json", action="store_true")
-    q.add_argument("--resolution", type=float, default=0.05, metavar="M")
+    q.add_argument("--resolution", type=number(0.001, 10.0), default=0.05, metavar="M")
     sub.add_parser("list", help="the arenas shipped in arenas/")
 
 

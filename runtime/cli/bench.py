@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from fsmlang.errors import UsageError
+from fsmlang.options import whole
 
 WARMUP_TICKS = 5
 # a small swarm runs 3 s first: past the first trip's 1 s budget, so every state's kernels load
@@ -64,7 +65,7 @@ def bench_one(graph, n: int, ticks: int) -> dict:
 
 def bench_arguments(p) -> None:
     p.add_argument("--robots", default="100,1000,10000", help="comma-separated swarm sizes")
-    p.add_argument("--ticks", type=int, default=100)
+    p.add_argument("--ticks", type=whole(1, 1_000_000), default=100)
     p.add_argument("--behavior", default=None, help="default: behaviors/subgoal.fsm")
     p.add_argument("--json", action="store_true")
 

@@ -7,6 +7,10 @@ import argparse
 import sys
 from typing import Any
 
+from fsmlang.options import SEED, output_folder, whole
+
+MAX_TRIALS = 100_000
+
 
 def _split(values) -> list[str]:
     from runtime.experiments.spec import split_list
@@ -34,19 +38,19 @@ def experiment_arguments(parser: argparse.ArgumentParser) -> None:
                         help="comma-separated arena names or .toml files (default: all 8)")
     parser.add_argument("--robots", type=_robots_list, action="append", metavar="N,...",
                         help="comma-separated swarm sizes, e.g. 60,80,100 (default 100)")
-    parser.add_argument("--trials", type=int, metavar="N", help="trials per cell (default 5)")
-    parser.add_argument("--seed", type=int, metavar="S", help="base seed (default 1)")
-    parser.add_argument("--max-ticks", type=int, metavar="T", help="time cap in ticks of 0.1 s (default 30000)")
-    parser.add_argument("--workers", type=int, metavar="K",
+    parser.add_argument("--trials", type=whole(1, MAX_TRIALS), metavar="N", help="trials per cell (default 5)")
+    parser.add_argument("--seed", type=SEED, metavar="S", help="base seed (default 1)")
+    parser.add_argument("--max-ticks", type=whole(1, 1_000_000_000), metavar="T", help="time cap in ticks of 0.1 s (default 30000)")
+    parser.add_argument("--workers", type=whole(1, 1024), metavar="K",
                         help="local worker processes (default: all CPUs; 1 = serial, in-process)")
     parser.add_argument("--executor", default="local", metavar="local|dask://HOST:PORT",
                         help="where trials run (default local)")
-    parser.add_argument("--out", metavar="DIR", help="output folder (default: the spec's `out`, "
+    parser.add_argument("--out", metavar="DIR", type=output_folder, help="output folder (default: the spec's `out`, "
                         "else out/<spec name>)")
     parser.add_argument("--resume", action="store_true", help="skip trials already stored in DIR")
     parser.add_argument("--figures", action="store_true",
                         help="also draw DIR/figures/*.png (needs matplotlib: the `plots` extra)")
-    parser.add_argument("--limit", type=int, metavar="N", help="run at most N new trials, then export")
+    parser.add_argument("--limit", type=whole(0), metavar="N", help="run at most N new trials, then export")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from fsmlang.errors import UsageError
+from fsmlang.options import COUNT, number, output_file, whole
 
 REPLAY_SUFFIXES = (".html", ".htm", ".gif", ".mp4", ".png")
 
@@ -30,14 +31,14 @@ def add_replay_options(p, simulate: bool = False) -> None:
     """The drawing options of ``fsmlang replay`` (and, with ``simulate``, ``--replay FILE`` for
     ``fsmlang simulate``)."""
     if simulate:
-        p.add_argument("--replay", metavar="FILE",
+        p.add_argument("--replay", metavar="FILE", type=output_file,
                        help="draw the run to FILE: .html (a self-contained viewer), .gif, .mp4 "
                             "(needs fsmlang[video]) or .png (the last frame)")
-    p.add_argument("--max-frames", type=int, metavar="N",
+    p.add_argument("--max-frames", type=COUNT, metavar="N",
                    help="at most N frames (default: 3000 in HTML, 600 in GIF, 3000 in MP4)")
-    p.add_argument("--every", type=int, metavar="K", help="GIF/MP4: draw one trace record in K")
-    p.add_argument("--fps", type=float, help="GIF/MP4 frames a second (default 10 GIF, 30 MP4)")
-    p.add_argument("--scale", type=float, metavar="PX", help="GIF/MP4/PNG pixels per metre")
+    p.add_argument("--every", type=COUNT, metavar="K", help="GIF/MP4: draw one trace record in K")
+    p.add_argument("--fps", type=number(0.0, 1000.0, above=True), help="GIF/MP4 frames a second (default 10 GIF, 30 MP4)")
+    p.add_argument("--scale", type=number(1.0, 1000.0), metavar="PX", help="GIF/MP4/PNG pixels per metre")
 
 
 def _written(fn, *args, **kw) -> int:
@@ -65,10 +66,10 @@ def draw(trace, out: str, args) -> int:
 
 def replay_arguments(p) -> None:
     p.add_argument("trace", metavar="TRACE", help="a trace from `fsmlang simulate --trace`")
-    p.add_argument("-o", "--output", default="run.html",
+    p.add_argument("-o", "--output", default="run.html", type=output_file,
                    help="OUT.html, .gif, .mp4 or .png (by suffix; default run.html)")
-    p.add_argument("--frame", type=int, default=-1, help="PNG: which trace record (default last)")
-    p.add_argument("--screenshot", metavar="PNG",
+    p.add_argument("--frame", type=whole(-1, 2**31), default=-1, help="PNG: which trace record (default last)")
+    p.add_argument("--screenshot", metavar="PNG", type=output_file,
                    help="also photograph the HTML viewer at --frame in headless chromium (needs playwright)")
     add_replay_options(p)
 
@@ -88,11 +89,11 @@ def replay(args) -> int:
 
 def plot_arguments(p) -> None:
     p.add_argument("trace", metavar="TRACE", help="a trace from `fsmlang simulate --trace`")
-    p.add_argument("-o", "--output", default="states.png", help="the PNG (default states.png)")
-    p.add_argument("--bins", type=int, help="time bins for the transition counts (default 50)")
-    p.add_argument("--width", type=int, default=1000, help="pixels (default 1000)")
-    p.add_argument("--height", type=int, default=600, help="pixels (default 600)")
-    p.add_argument("--dpi", type=float, default=100.0)
+    p.add_argument("-o", "--output", default="states.png", type=output_file, help="the PNG (default states.png)")
+    p.add_argument("--bins", type=whole(1, 10_000), help="time bins for the transition counts (default 50)")
+    p.add_argument("--width", type=whole(100, 20_000), default=1000, help="pixels (default 1000)")
+    p.add_argument("--height", type=whole(100, 20_000), default=600, help="pixels (default 600)")
+    p.add_argument("--dpi", type=number(10.0, 1200.0), default=100.0)
 
 
 def plot(args) -> int:

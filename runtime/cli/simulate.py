@@ -6,6 +6,10 @@ import json
 import sys
 
 from fsmlang.errors import UsageError
+from fsmlang.options import COUNT, FRACTION, PROBABILITY, SEED, number, output_file, whole
+
+MAX_ROBOTS = 1_000_000
+MAX_TICKS = 1_000_000_000
 
 
 def progress_bar(total: int, desc: str, enabled: bool):
@@ -26,21 +30,21 @@ def simulate_arguments(p) -> None:
 
     p.add_argument("behavior", metavar="BEHAVIOR", help="a .fsm behaviour")
     p.add_argument("--arena", help="an arena name (see `fsmlang arena list`) or .toml file; default open1")
-    p.add_argument("--robots", type=int, default=100)
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--max-ticks", type=int, default=30000, help="time cap in ticks of 0.1 s")
+    p.add_argument("--robots", type=whole(1, MAX_ROBOTS), default=100)
+    p.add_argument("--seed", type=SEED, default=1, help="0 to 2**63-1")
+    p.add_argument("--max-ticks", type=whole(1, MAX_TICKS), default=30000, help="time cap in ticks of 0.1 s")
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter (e.g. subgoal_gap=60cm)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.add_argument("--trace", metavar="FILE", help="write every tick to FILE (.npz, see docs/runtime.md)")
-    p.add_argument("--trace-every", type=int, default=1, metavar="K", help="keep one tick in K in the trace")
+    p.add_argument("--trace", metavar="FILE", type=output_file, help="write every tick to FILE (.npz, see docs/runtime.md)")
+    p.add_argument("--trace-every", type=COUNT, default=1, metavar="K", help="keep one tick in K in the trace")
     add_replay_options(p, simulate=True)
-    p.add_argument("--substeps", type=int, default=10, help="physics substeps per tick (ARGoS: 10)")
-    p.add_argument("--rab-noise", type=float, default=0.0, metavar="M", help="range-and-bearing range noise (std, m)")
-    p.add_argument("--rab-drop", type=float, default=0.0, metavar="P", help="packet drop probability")
+    p.add_argument("--substeps", type=whole(1, 1000), default=10, help="physics substeps per tick (ARGoS: 10)")
+    p.add_argument("--rab-noise", type=number(0.0, 100.0), default=0.0, metavar="M", help="range-and-bearing range noise (std, m)")
+    p.add_argument("--rab-drop", type=PROBABILITY, default=0.0, metavar="P", help="packet drop probability")
     p.add_argument("--light-model", choices=["argos", "paper"], default="argos")
-    p.add_argument("--fail", type=float, default=0.0, metavar="FRACTION", help="fraction of robots that fail")
-    p.add_argument("--fail-from", type=int, default=0, metavar="TICK")
-    p.add_argument("--fail-until", type=int, default=0, metavar="TICK", help="default: --max-ticks")
+    p.add_argument("--fail", type=FRACTION, default=0.0, metavar="FRACTION", help="fraction of robots that fail")
+    p.add_argument("--fail-from", type=whole(0), default=0, metavar="TICK")
+    p.add_argument("--fail-until", type=whole(0), default=0, metavar="TICK", help="default: --max-ticks")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -59,10 +63,10 @@ def simulate(args) -> int:
     graph = fsmlang.load(args.behavior)
     arena = load_arena(args.arena or DEFAULT_ARENA)
     params = parse_sets(graph, args.set)
-    if args.robots < 1:
-        raise UsageError("--robots must be at least 1")
+    if args.fail_until and args.fail_until <= args.fail_from:
+        raise UsageError(f"--fail-until {args.fail_until} is not after --fail-from {args.fail_from}")
     world = {"substeps": args.substeps, "rab_noise": args.rab_noise, "rab_drop": args.rab_drop,
-             "light_model": args.light_model}
+             "light_model": args.light_model}  # each checked by its option's type
     failures = {"fraction": args.fail, "from": args.fail_from, "until": args.fail_until} if args.fail else None
     bar, advance = progress_bar(args.max_ticks, f"{graph.name} @ {arena.name}", not args.quiet)
     try:
@@ -74,16 +78,19 @@ def simulate(args) -> int:
         raise UsageError(f"--robots {args.robots}: {err}") from None
     finally:
         bar.close()
-    rc = 0
+    # the summary first: an output that fails to be written after the run loses nothing else
+    print(json.dumps(run.summary) if args.json else summary_table(run.summary), flush=True)
     if args.trace:
-        run.trace.save(args.trace)
+        try:
+            run.trace.save(args.trace)
+        except OSError as err:
+            raise UsageError(f"cannot write {args.trace}: {err.strerror or err}") from None
         print(f"wrote {args.trace}", file=sys.stderr)
     if args.replay:
         from runtime.cli.replay import draw
 
-        rc = draw(run.trace, args.replay, args)
-    print(json.dumps(run.summary) if args.json else summary_table(run.summary))
-    return rc
+        return draw(run.trace, args.replay, args)
+    return 0
 
 
 def summary_table(s: dict) -> str:

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
+import time
 from concurrent.futures import Executor, Future
 from contextlib import contextmanager
 from functools import lru_cache
@@ -68,11 +70,22 @@ class SerialExecutor(Executor):
         return fut
 
 
-def _init_worker():
+def _init_worker(parent: int):
     """Pool workers: Ctrl-C goes to the parent only; one numba thread each unless
-    NUMBA_NUM_THREADS says otherwise (K processes x K threads would oversubscribe the CPUs)."""
+    NUMBA_NUM_THREADS says otherwise (K processes x K threads would oversubscribe the CPUs);
+    and a worker whose parent is gone (killed with -9: nothing told the pool) exits at once
+    instead of waiting for work for ever."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True,
+                     name="exit-with-parent").start()
+
+
+def _exit_with_parent(parent: int, every: float = 0.5) -> None:
+    while os.getppid() == parent:  # reparented (to init or a subreaper) once the parent dies,
+        # which may be before this worker even started
+        time.sleep(every)
+    os._exit(1)
 
 
 def _dask_address(executor: str) -> str:
@@ -102,7 +115,7 @@ def open_executor(executor: str | None, workers: int | None, timeout: float | No
         k = workers or os.cpu_count() or 1
         # spawn, never fork: numba's OpenMP threading layer aborts a forked child
         ex = ProcessPoolExecutor(max_workers=k, mp_context=multiprocessing.get_context("spawn"),
-                                 initializer=_init_worker)
+                                 initializer=_init_worker, initargs=(os.getpid(),))
         try:
             yield ex, f"process pool, {k} workers", 2 * k
         except BaseException:

@@ -23,6 +23,7 @@ from typing import Any
 from runtime.experiments.spec import (
     DEFAULT_BASELINE,
     DEFAULT_TREATMENT,
+    MAX_TRIALS,
     REPO,
     ExperimentError,
     Spec,
@@ -224,11 +225,20 @@ def make_plan(spec: Spec, spec_path: Path | None, out: str | None = None,
               arena_cache: dict | None = None) -> Plan:
     """Resolve every behaviour, arena and parameter, and list the trials in run order."""
     src = str(spec_path) if spec_path else "spec"
+    total = len(spec.behaviors) * len(spec.arenas) * len(spec.robots) * spec.trials
+    if total > MAX_TRIALS:
+        raise ExperimentError(f"{src}: {total:,} trials ({len(spec.behaviors)} behaviours x "
+                              f"{len(spec.arenas)} arenas x {len(spec.robots)} swarm sizes x "
+                              f"{spec.trials} trials); a sweep holds at most {MAX_TRIALS:,}")
     behaviors = []
+    found_at: dict[Path, str] = {}
     for written in spec.behaviors:
         found = _find(written, spec_path)
         if found is None:
             raise ExperimentError(f"{src}: behaviors: {written}: no such file")
+        if found.resolve() in found_at:
+            raise ExperimentError(f"{src}: behaviors: {written} is {found_at[found.resolve()]} again")
+        found_at[found.resolve()] = written
         graph, shas = behavior_sources(found)
         bid = _norm(written)
         behaviors.append(BehaviorInfo(bid, str(found.resolve()), graph.name, shas,

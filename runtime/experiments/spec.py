@@ -35,14 +35,13 @@ from __future__ import annotations
 import tomllib
 from dataclasses import fields
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    NonNegativeInt,
-    PositiveInt,
+    StrictInt,
     ValidationError,
     field_validator,
 )
@@ -63,6 +62,14 @@ DEFAULT_ARENAS = ["open1", "open2", "open3", "obstacle1", "obstacle2", "obstacle
 """The paper's environments 1..8, in Table III's order."""
 
 
+MAX_TRIALS = 100_000
+"""Trials per cell, and in a whole plan (a sweep that size would run for weeks)."""
+MAX_ROBOTS = 1_000_000
+MAX_TICKS = 1_000_000_000
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+"""A spec's name is a folder name under out/: letters, digits, ``_ . -``, no path."""
+
+
 class ExperimentError(FsmlangError):
     """A bad spec, option or environment: ``error: <message>``, exit 2."""
 
@@ -71,10 +78,13 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+Tick = Annotated[StrictInt, Field(ge=0, le=MAX_TICKS)]
+
+
 class FailureSpec(_Model):
-    fraction: float = Field(ge=0.0, le=1.0)
-    from_tick: NonNegativeInt = Field(0, alias="from")
-    until_tick: NonNegativeInt | None = Field(None, alias="until")
+    fraction: float = Field(ge=0.0, le=1.0, allow_inf_nan=False)
+    from_tick: Tick = Field(0, alias="from")
+    until_tick: Tick | None = Field(None, alias="until")
 
 
 class CompareSpec(_Model):
@@ -86,16 +96,17 @@ ParamValue = bool | int | float | str
 
 
 class Spec(_Model):
-    name: str | None = None
+    name: Annotated[str, Field(pattern=NAME_PATTERN, max_length=100)] | None = None
     description: str | None = None
     behaviors: list[str] = Field(default_factory=lambda: [DEFAULT_BASELINE, DEFAULT_TREATMENT],
                                  min_length=1)
     arenas: list[str] = Field(default_factory=lambda: list(DEFAULT_ARENAS), min_length=1)
-    robots: list[PositiveInt] = Field(default_factory=lambda: [100], min_length=1)
-    trials: PositiveInt = 5
-    seed: NonNegativeInt = 1
-    max_ticks: PositiveInt = 30000
-    hold_ticks: PositiveInt = 50
+    robots: list[Annotated[StrictInt, Field(ge=1, le=MAX_ROBOTS)]] = Field(
+        default_factory=lambda: [100], min_length=1)
+    trials: Annotated[StrictInt, Field(ge=1, le=MAX_TRIALS)] = 5
+    seed: Annotated[StrictInt, Field(ge=0, le=2**63 - 1)] = 1
+    max_ticks: Annotated[StrictInt, Field(ge=1, le=MAX_TICKS)] = 30000
+    hold_ticks: Annotated[StrictInt, Field(ge=1, le=MAX_TICKS)] = 50
     pair_seeds: bool = True
     failures: float | FailureSpec | None = None
     params: dict[str, dict[str, ParamValue]] = Field(default_factory=dict)
@@ -110,6 +121,8 @@ class Spec(_Model):
             if not 0.0 <= v <= 1.0:
                 raise ValueError("a fraction of the swarm, between 0 and 1")
             return FailureSpec(fraction=float(v))
+        if v is not None and v.until_tick is not None and v.until_tick <= v.from_tick:
+            raise ValueError(f"`until` ({v.until_tick}) must come after `from` ({v.from_tick})")
         return v
 
     @field_validator("behaviors", "arenas", "robots")
@@ -123,7 +136,7 @@ class Spec(_Model):
     @field_validator("world")
     @classmethod
     def _world(cls, v):
-        from runtime.sim.world import WorldConfig
+        from runtime.sim.config import WorldConfig, WorldConfigError
 
         known = {f.name: f for f in fields(WorldConfig)}
         for key in v:
@@ -131,7 +144,7 @@ class Spec(_Model):
                 raise ValueError(f"WorldConfig has no field `{key}` (known: {', '.join(known)})")
         try:
             WorldConfig(**v)
-        except TypeError as err:
+        except WorldConfigError as err:
             raise ValueError(str(err)) from None
         return v
 

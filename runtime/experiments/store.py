@@ -14,12 +14,14 @@ gives new keys, and the old rows stay in the database but leave the exports. Wit
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import sqlite3
 import time
 from pathlib import Path
 
 from runtime.experiments.plan import Plan, TrialSpec, _canonical
+from runtime.experiments.spec import ExperimentError
 
 DB_NAME, CSV_NAME, TABLE_NAME = "trials.sqlite", "trials.csv", "table.md"
 
@@ -77,6 +79,9 @@ CREATE TABLE IF NOT EXISTS trials (
 """
 
 
+SWEEP_COLUMNS = ["id", "started", "version", "spec_json", "behaviors_json", "executor"]
+ARENA_COLUMNS = ["sha256", "arena", "name", "file", "astar_m", "geodesic_m", "astar_points",
+                 "geodesic_points"]
 TRIAL_COLUMNS = ["key", "sweep_id", "behavior", "behavior_name", "behavior_sha256", "arena",
                  "arena_name", "arena_sha256", "robots", "trial", "seed", "max_ticks", "params_json",
                  "failures_json", "ticks", "formed", "formation_tick", "path_length_m", "path_intact",
@@ -87,19 +92,54 @@ TRIAL_COLUMNS = ["key", "sweep_id", "behavior", "behavior_name", "behavior_sha25
 
 
 def connect(path: Path) -> sqlite3.Connection:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    conn = sqlite3.connect(str(path), timeout=30)
-    conn.row_factory = sqlite3.Row
-    conn.execute("PRAGMA journal_mode=WAL")
-    conn.execute("PRAGMA synchronous=NORMAL")
-    conn.executescript(SCHEMA)
-    have = {r[1] for r in conn.execute("PRAGMA table_info(trials)")}
-    if "path_intact" not in have:  # a database from before the column: its trials say NULL
-        conn.execute("ALTER TABLE trials ADD COLUMN path_intact INTEGER")
-    conn.commit()
+    """The store at ``path`` (made if new), its tables checked: a file that is not a trials
+    database, or is damaged, is an ExperimentError, not a crash half-way through a sweep."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        conn = sqlite3.connect(str(path), timeout=30)
+    except OSError as err:
+        raise ExperimentError(f"{path}: cannot open: {err.strerror or err}") from None
+    try:
+        conn.row_factory = sqlite3.Row
+        conn.execute("PRAGMA journal_mode=WAL")
+        conn.execute("PRAGMA synchronous=NORMAL")
+        if conn.execute("PRAGMA quick_check").fetchone()[0] != "ok":
+            raise sqlite3.DatabaseError("damaged (PRAGMA quick_check)")
+        conn.executescript(SCHEMA)
+        have = {r[1] for r in conn.execute("PRAGMA table_info(trials)")}
+        if "path_intact" not in have:  # a database from before the column: its trials say NULL
+            conn.execute("ALTER TABLE trials ADD COLUMN path_intact INTEGER")
+            have.add("path_intact")
+        for table, columns in (("trials", TRIAL_COLUMNS), ("sweeps", SWEEP_COLUMNS),
+                               ("arenas", ARENA_COLUMNS)):
+            found = {r[1] for r in conn.execute(f"PRAGMA table_info({table})")}
+            if not set(columns) <= found:
+                raise sqlite3.DatabaseError(f"its `{table}` table lacks "
+                                            f"{', '.join(sorted(set(columns) - found))}")
+        conn.commit()
+    except sqlite3.DatabaseError as err:
+        conn.close()
+        raise ExperimentError(f"{path}: not a usable trials database ({err}); move it away or "
+                              "choose another --out") from None
     return conn
 
 
+def _reads(fn):
+    """A reader of the store whose rows are damaged raises ExperimentError, not what the damage
+    made of the row (a JSON, type or key error)."""
+
+    @functools.wraps(fn)
+    def read(conn, *args):
+        try:
+            return fn(conn, *args)
+        except (sqlite3.DatabaseError, json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
+            raise ExperimentError(f"the trials database has damaged rows ({type(err).__name__}: "
+                                  f"{err}); move it away or choose another --out") from None
+
+    return read
+
+
+@_reads
 def arena_cache(conn: sqlite3.Connection) -> dict:
     out = {}
     for r in conn.execute("SELECT * FROM arenas"):
@@ -137,10 +177,12 @@ def store_trial(conn, sweep_id: int, plan: Plan, t: TrialSpec, summary: dict) ->
     conn.commit()
 
 
+@_reads
 def stored_keys(conn) -> set[str]:
     return {r[0] for r in conn.execute("SELECT key FROM trials")}
 
 
+@_reads
 def load_rows(conn, plan: Plan) -> list[dict]:
     """This plan's stored trials, in spec order, as dicts (JSON columns decoded, plus
     ``path_ratio`` = path length / geodesic)."""

@@ -169,15 +169,28 @@ def _raise_interrupt(signum, frame):
 
 def _stop_handlers() -> dict | None:
     """SIGINT and SIGTERM stop the sweep (stored trials stay; --resume continues). The flag
-    matters when the signal lands inside compiled (numba) code, which turns the
-    KeyboardInterrupt into a SystemError: that trial's error is then taken as the interrupt."""
+    matters when the signal lands where Python cannot raise: inside compiled (numba) code, which
+    turns the KeyboardInterrupt into a SystemError (that trial's error is then taken as the
+    interrupt), or in a finaliser or callback (the interrupt is "ignored": the loop sees the flag
+    after the trial, and the unraisable hook keeps its traceback off the terminal)."""
     _STOP["requested"] = False
     try:
-        return {sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+        previous = {sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
     except ValueError:  # not the main thread
         return None
+    previous["unraisable"] = sys.unraisablehook
+    sys.unraisablehook = _quiet_interrupts
+    return previous
+
+
+def _quiet_interrupts(unraisable) -> None:
+    if not isinstance(unraisable.exc_value, KeyboardInterrupt):
+        sys.__unraisablehook__(unraisable)
 
 
 def _restore(previous: dict | None) -> None:
-    for sig, handler in (previous or {}).items():
+    previous = dict(previous or {})
+    if "unraisable" in previous:
+        sys.unraisablehook = previous.pop("unraisable")
+    for sig, handler in previous.items():
         signal.signal(sig, handler)

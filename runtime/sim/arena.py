@@ -82,6 +82,12 @@ QUAD_SEGS = 4
 
 DEFAULT_LIGHT_INTENSITY = 3.0
 
+MAX_SIDE = 1000.0
+"""The longest side an arena may have (m): 100,000 robots at the paper's density fit in 253 m."""
+MAX_OBSTACLES = 10_000
+MAX_VERTICES = 10_000
+"""Per polygon."""
+
 _AREA_EPS = 1e-9
 
 Vertex = tuple[float, float]
@@ -112,12 +118,14 @@ class _Spec(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
 
-XY = tuple[StrictFloat, StrictFloat]
+# Every number of an arena file is finite (no inf, no nan): coordinates, sizes, intensities.
+Number = Annotated[StrictFloat, Field(allow_inf_nan=False)]
+XY = tuple[Number, Number]
 
 
 class RegionSpec(_Spec):
-    rect: tuple[StrictFloat, StrictFloat, StrictFloat, StrictFloat] | None = None
-    polygon: Annotated[list[XY], Field(min_length=3)] | None = None
+    rect: tuple[Number, Number, Number, Number] | None = None
+    polygon: Annotated[list[XY], Field(min_length=3, max_length=MAX_VERTICES)] | None = None
 
     @model_validator(mode="after")
     def _exactly_one(self) -> RegionSpec:
@@ -129,18 +137,18 @@ class RegionSpec(_Spec):
 
 class LightSpec(_Spec):
     position: XY | None = None
-    intensity: StrictFloat = DEFAULT_LIGHT_INTENSITY
+    intensity: Number = DEFAULT_LIGHT_INTENSITY
 
 
 class ArenaSpec(_Spec):
     name: Annotated[StrictStr, Field(min_length=1)]
     description: StrictStr = ""
-    size: tuple[StrictFloat, StrictFloat]
+    size: tuple[Annotated[Number, Field(gt=0, le=MAX_SIDE)], Annotated[Number, Field(gt=0, le=MAX_SIDE)]]
     nest: RegionSpec
     light: LightSpec = LightSpec()
     goal: XY
     start: RegionSpec | None = None
-    obstacle: list[RegionSpec] = []
+    obstacle: Annotated[list[RegionSpec], Field(max_length=MAX_OBSTACLES)] = []
 
 
 def _spec_for(loc: tuple) -> type[BaseModel] | None:

@@ -34,6 +34,7 @@ from runtime.sim.arena import FOOTBOT_RADIUS, Arena, ArenaError
 __all__ = ["FOOTBOT_RADIUS", "PlannedPath", "astar_path", "geodesic_path", "polyline_length"]
 
 _SLACK = 1e-7
+MAX_GRID_CELLS = 16_000_000  # the A* grid's cells (a few hundred MB of work arrays at most)
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,14 @@ def _corners(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
 
 def blocked_grid(arena: Arena, resolution: float = 0.05, radius: float = FOOTBOT_RADIUS):
     """``(blocked, xs, ys)``: a (ny, nx) bool mask and the cell-centre coordinates."""
+    if not (math.isfinite(resolution) and resolution > 0):
+        raise ArenaError(arena.source_path, "resolution", f"{resolution} m: a grid cell must be a positive length")
+    cells = (arena.width / resolution) * (arena.height / resolution)
+    if cells > MAX_GRID_CELLS:
+        coarsest = math.sqrt(arena.width * arena.height / MAX_GRID_CELLS)
+        raise ArenaError(arena.source_path, "resolution",
+                         f"a {resolution:g} m grid of {arena.name} has {cells:,.0f} cells, more than "
+                         f"{MAX_GRID_CELLS:,}", f"use a resolution of at least {coarsest:.3g} m")
     nx = max(1, int(round(arena.width / resolution)))
     ny = max(1, int(round(arena.height / resolution)))
     xs = (np.arange(nx) + 0.5) * (arena.width / nx)

@@ -21,10 +21,13 @@ Read with ``load_trace(path) -> Trace``; the replay viewer and the plots use it.
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from fsmlang.errors import FsmlangError
 
 
 @dataclass
@@ -90,8 +93,65 @@ class TraceWriter:
         self.trace(meta).save(path)
 
 
+class TraceError(FsmlangError, ValueError):
+    """A trace that cannot be read or drawn: not a trace, damaged, inconsistent, too large."""
+
+
+MAX_TRACE_BYTES = 4 * 2**30
+"""What a trace may inflate to (all arrays together): 10,000 robots for 10,000 records."""
+_SHAPES = {"position": 3, "heading": 2, "state": 2, "led": 2, "alive": 2, "fired": 2, "tick": 1,
+           "fired_count": 2}
+
+
 def load_trace(path: str | Path) -> Trace:
-    with np.load(path, allow_pickle=False) as data:
-        meta = json.loads(str(data["meta"]))
-        return Trace(**{k: data[k] for k in ("position", "heading", "state", "led", "alive", "fired", "tick")},
-                     meta=meta, fired_count=data["fired_count"] if "fired_count" in data.files else None)
+    """The trace in ``path``, checked whole: every array present with the shape and kind the
+    format gives, indices within the names of ``meta``, positions finite, at most
+    :data:`MAX_TRACE_BYTES` inflated (checked before inflating). TraceError otherwise."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            inflated = sum(i.file_size for i in z.infolist())
+        if inflated > MAX_TRACE_BYTES:
+            raise TraceError(f"{path}: its arrays inflate to {inflated:,} bytes, more than "
+                             f"{MAX_TRACE_BYTES:,}; record fewer ticks (--trace-every)")
+        with np.load(path, allow_pickle=False) as data:
+            missing = [k for k in ("meta", *Trace.ARRAYS[:-1]) if k not in data.files]
+            if missing:
+                raise TraceError(f"{path}: not an fsmlang trace (no {', '.join(missing)})")
+            meta = json.loads(str(data["meta"]))
+            arrays = {k: data[k] for k in Trace.ARRAYS if k in data.files}
+    except TraceError:
+        raise
+    except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile, RuntimeError) as err:
+        raise TraceError(f"{path}: not a readable fsmlang trace ({type(err).__name__}: {err})") from None
+    _check(path, meta, arrays)
+    return Trace(**{k: arrays[k] for k in Trace.ARRAYS[:-1]}, meta=meta,
+                 fired_count=arrays.get("fired_count"))
+
+
+def _check(path, meta, arrays: dict[str, np.ndarray]) -> None:
+    def bad(why: str):
+        raise TraceError(f"{path}: a damaged trace: {why}")
+
+    if not isinstance(meta, dict):
+        bad("meta is not a JSON object")
+    for key in ("states", "labels", "colours"):
+        if not (isinstance(meta.get(key), list) and all(isinstance(x, str) for x in meta[key])):
+            bad(f"meta.{key} is not a list of names")
+    for name, a in arrays.items():
+        if a.ndim != _SHAPES[name] or a.dtype.kind not in "biuf":
+            bad(f"`{name}` is a {a.dtype} array of shape {a.shape}")
+    t, n = arrays["state"].shape
+    shapes = {"position": (t, n, 2), "heading": (t, n), "led": (t, n), "alive": (t, n), "fired": (t, n),
+              "tick": (t,)}
+    if "fired_count" in arrays:
+        shapes["fired_count"] = (t, len(meta["labels"]))
+    for name, shape in shapes.items():
+        if arrays[name].shape != shape:
+            bad(f"`{name}` has shape {arrays[name].shape}, not {shape}")
+    for name, top, low in (("state", len(meta["states"]), 0), ("led", len(meta["colours"]), 0),
+                           ("fired", len(meta["labels"]), -1)):
+        a = arrays[name]
+        if a.size and not (a.dtype.kind in "iub" and low <= a.min() and a.max() < top):
+            bad(f"`{name}` holds values outside {low}..{top - 1}")
+    if not (np.isfinite(arrays["position"]).all() and np.isfinite(arrays["heading"]).all()):
+        bad("positions or headings that are not finite")

@@ -31,9 +31,17 @@ import pymunk
 import pymunk.batch as pb
 
 from fsmlang import palette
+from fsmlang.errors import FsmlangError
 from runtime.sim import rng
 from runtime.sim.config import WorldConfig
 from runtime.sim.sensors import FOOTBOT_RADIUS, Percepts, Sensing, wrap
+
+
+class SimulationError(FsmlangError):
+    """A run that cannot go on for what its input made of it (exit 1)."""
+
+    exit_code = 1
+
 
 INTERWHEEL = 0.14
 FOOTBOT_MASS = 1.6  # kg (ARGoS's dynamics2d foot-bot)
@@ -182,6 +190,11 @@ class World:
         self._angle = rec[:, self._r_ang].copy()
         self.heading = wrap(self._angle)
         self.tick += 1
+        if not (np.isfinite(self.position).all() and np.isfinite(self._angle).all()):
+            # only wheel speeds past any robot's reach do this; stop before a kernel indexes by it
+            raise SimulationError(f"tick {self.tick}: a robot's pose is no longer finite (wheel speeds "
+                                  f"of up to {np.abs(wheels).max():.3g} m/s); check the speeds the "
+                                  "behaviour sets")
         self.timings["physics"] += perf_counter() - t0
         return self.sense(leds, payload)
 

@@ -28,7 +28,7 @@ from PIL import Image, ImageDraw
 from fsmlang import palette
 from fsmlang.errors import FsmlangError
 from runtime.sim.arena import FOOTBOT_RADIUS, Arena, ArenaError, load_arena
-from runtime.sim.trace import Trace, load_trace
+from runtime.sim.trace import Trace, TraceError, load_trace
 from runtime.view.picture import TEXT, _font, draw_landmarks, layout, render_arena, world_to_pixel
 
 ROBOT_RADIUS = FOOTBOT_RADIUS
@@ -48,10 +48,6 @@ class MissingExtraError(FsmlangError, ImportError):
     """An optional dependency is not installed; the message says which ``pip install`` fixes it."""
 
 
-class TraceError(FsmlangError, ValueError):
-    """A trace that cannot be drawn (no arena found, no records)."""
-
-
 # --------------------------------------------------------------------------- shared helpers
 
 
@@ -59,10 +55,7 @@ def as_trace(trace: Trace | str | Path) -> Trace:
     """A :class:`Trace` itself, or loaded from a ``.npz`` path."""
     if isinstance(trace, Trace):
         return trace
-    try:
-        return load_trace(trace)
-    except (OSError, KeyError, ValueError) as err:
-        raise TraceError(f"{trace}: not a readable fsmlang trace ({err})") from None
+    return load_trace(trace)
 
 
 def trace_arena(trace: Trace) -> Arena:

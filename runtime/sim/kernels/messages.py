@@ -50,8 +50,11 @@ def _range(dist, noise, q, use_noise):
 
 @numba.njit(cache=True, inline="always")
 def _slot(r, rr, n_buckets, scale):
-    b = int(rr * scale)
-    return r * n_buckets + (b if b < n_buckets else n_buckets - 1)
+    # a range past the last bucket, infinite or NaN lands in the last bucket: never an index
+    # out of bounds, whatever the value
+    x = rr * scale
+    b = int(x) if 0.0 <= x < n_buckets else n_buckets - 1
+    return r * n_buckets + b
 
 
 @_threaded(0, PARALLEL_MIN_PAIRS)
