@@ -13,7 +13,14 @@ from pathlib import Path
 from fsmlang import __version__, load
 from fsmlang.builder import Compiled
 from fsmlang.builder import load as build
-from fsmlang.diagnostics import CODES, has_errors, render_json, render_sarif, render_text
+from fsmlang.diagnostics import (
+    CODES,
+    has_errors,
+    render_github,
+    render_json,
+    render_sarif,
+    render_text,
+)
 from fsmlang.errors import ReadError, UsageError
 from fsmlang.options import output_file
 from fsmlang.parser import MAX_BYTES
@@ -45,9 +52,11 @@ def _matches(code: str, chosen: set[str]) -> bool:
 
 def check_arguments(p) -> None:
     p.add_argument("paths", nargs="+", metavar="PATH", help=".fsm files (- for stdin)")
-    p.add_argument("--format", choices=["text", "json", "sarif"], default="text")
+    p.add_argument("--format", choices=["text", "json", "sarif", "github"], default="text",
+                   help="github: GitHub Actions annotations (::error file=...::message)")
     p.add_argument("--select", metavar="CODES", help="only these codes or prefixes, e.g. E4,W602")
     p.add_argument("--ignore", metavar="CODES", help="drop these codes or prefixes")
+    p.add_argument("-q", "--quiet", action="store_true", help="no summary line")
 
 
 def check(args) -> int:
@@ -65,9 +74,27 @@ def check(args) -> int:
         print(render_json(diagnostics))
     elif args.format == "sarif":
         print(render_sarif(diagnostics, __version__))
+    elif args.format == "github":
+        if diagnostics:
+            print(render_github(diagnostics))
+        if not args.quiet:  # the annotations alone on stdout
+            print(_summary(len(args.paths), diagnostics), file=sys.stderr)
     elif diagnostics:
-        print(render_text(diagnostics, sources))
+        print(render_text(diagnostics, sources))  # ends with its own count
+    elif not args.quiet:
+        print(_summary(len(args.paths), diagnostics))
     return 1 if has_errors(diagnostics) else 0
+
+
+def _summary(files: int, diagnostics) -> str:
+    """``3 files, no problems`` or ``2 files: 1 error, 2 warnings``."""
+    head = f"{files} file{'s' * (files != 1)}"
+    errors = sum(d.severity == "error" for d in diagnostics)
+    warnings = len(diagnostics) - errors
+    if not diagnostics:
+        return f"{head}, no problems"
+    parts = [f"{n} {word}{'s' * (n != 1)}" for n, word in ((errors, "error"), (warnings, "warning")) if n]
+    return f"{head}: {', '.join(parts)}"
 
 
 def graph_arguments(p) -> None:

@@ -180,3 +180,22 @@ def render_sarif(diagnostics: list[Diagnostic], version: str) -> str:
                   "results": results}],
     }
     return json.dumps(doc, indent=2)
+
+
+def _github_escape(text: str, property_: bool = False) -> str:
+    text = text.replace("%", "%25").replace("\r", "%0D").replace("\n", "%0A")
+    return text.replace(":", "%3A").replace(",", "%2C") if property_ else text
+
+
+def render_github(diagnostics: list[Diagnostic]) -> str:
+    """GitHub Actions workflow commands: one ``::error``/``::warning`` line per diagnostic, which
+    the Actions log turns into an annotation on the file and line."""
+    lines = []
+    for d in diagnostics:
+        s = d.span
+        where = ",".join(f"{k}={_github_escape(str(v), True)}" for k, v in (
+            ("file", s.path), ("line", s.line), ("col", s.column), ("endLine", s.end_line),
+            ("endColumn", s.end_column), ("title", f"{d.code} {CODES[d.code].title}")))
+        message = d.message + (f" (help: {d.hint})" if d.hint else "")
+        lines.append(f"::{'error' if d.severity == 'error' else 'warning'} {where}::{_github_escape(message)}")
+    return "\n".join(lines)

@@ -116,8 +116,27 @@ def test_python_dash_m_works():
 # ---- check ------------------------------------------------------------------------------------
 
 
-def test_check_clean_files_prints_nothing(capsys):
-    assert run(capsys, "check", *BEHAVIORS) == (0, "", "")
+def test_check_clean_files_print_one_summary_line(capsys):
+    assert run(capsys, "check", *BEHAVIORS) == (0, f"{len(BEHAVIORS)} files, no problems\n", "")
+    assert run(capsys, "check", "--quiet", *BEHAVIORS) == (0, "", "")
+
+
+def test_check_github_annotations(capsys):
+    code, out, err = run(capsys, "check", "--format", "github", BAD, MIXED)
+    lines = out.splitlines()
+    assert code == 1 and len(lines) == 4 and err == "2 files: 2 errors, 2 warnings\n"
+    assert lines[0].startswith(f"::error file={BAD},line=16,col=32,endLine=16,endColumn=38,title=E200 ")
+    assert lines[0].endswith("::no state named `Becaon` (help: did you mean `Beacon`?)")
+    assert sum(line.startswith("::warning file=") for line in lines) == 2
+
+
+def test_github_annotations_escape_what_would_break_the_command():
+    from fsmlang.diagnostics import Diagnostic, render_github
+    from fsmlang.syntax import Span
+
+    line = render_github([Diagnostic("E200", "two\nlines, 100%", Span("a,b:c.fsm", 1, 2, 1, 3), "")])
+    assert line == ("::error file=a%2Cb%3Ac.fsm,line=1,col=2,endLine=1,endColumn=3,"
+                    "title=E200 undefined state::two%0Alines, 100%25")
 
 
 def test_check_text_format(capsys):
