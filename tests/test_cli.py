@@ -75,7 +75,7 @@ def test_installed_console_script():
         return done
 
     done = sh("check", *BEHAVIORS)
-    assert (done.returncode, done.stdout) == (0, ""), done.stdout + done.stderr
+    assert (done.returncode, done.stdout) == (0, f"{len(BEHAVIORS)} files, no problems\n"), done.stderr
 
     done = sh("check", "--format", "json", BAD, MIXED)
     assert done.returncode == 1
