@@ -13,6 +13,7 @@ from __future__ import annotations
 import difflib
 import functools
 import gc
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,12 +25,57 @@ from fsmlang import types as t
 from fsmlang.checks import Usage, run_checks
 from fsmlang.diagnostics import Diagnostic, has_errors, source_lines
 from fsmlang.errors import ReadError
-from fsmlang.expressions import Expressions, _suggest, signature
+from fsmlang.expressions import (
+    MAX_EXPANSION,
+    MAX_EXPANSION_DEPTH,
+    Expressions,
+    _Local,
+    _suggest,
+    signature,
+)
 from fsmlang.includes import Includes, TooLarge, read_source
-from fsmlang.parser import parse
+from fsmlang.parser import INT_CAP, parse
 
 FIELD_SIZES = {"u8": 1, "u16": 2, "flag": 1, "enum": 1}
 MAX_MESSAGE_BYTES = 64
+MAX_PRIORITY = 1000
+
+
+def _count(n: int) -> str:
+    """An integer as written in a layout, for messages (a huge one as what it is at least)."""
+    return f"{INT_CAP:,} or more" if n >= INT_CAP else str(n)
+
+
+class _Includes(Includes):
+    """``Includes`` that remembers which file included which (for the order of transitions)."""
+
+    def __init__(self, diags, sources):
+        super().__init__(diags, sources)
+        self.parent: dict[str, str | None] = {}
+
+    def _include(self, decl):
+        before = len(self.sources)
+        found = super()._include(decl)
+        for path in list(self.sources)[before:]:  # the file it read
+            self.parent.setdefault(path, decl.span.path)
+        return found
+
+    def file_order(self) -> dict[str, int]:
+        """Each file's rank: the files a file includes (in the order it includes them, each with
+        its own includes first) come before it. Iterative: include chains may be long."""
+        children: dict[str | None, list[str]] = {}
+        for path in self.sources:  # in the order the files were read
+            children.setdefault(self.parent.get(path), []).append(path)
+        rank: dict[str, int] = {}
+        stack = [(root, False) for root in reversed(children.get(None, []))]
+        while stack:
+            path, done = stack.pop()
+            if done:
+                rank.setdefault(path, len(rank))
+                continue
+            stack.append((path, True))
+            stack.extend((child, False) for child in reversed(children.get(path, [])))
+        return rank
 
 
 @dataclass
@@ -68,9 +114,23 @@ class Builder(Expressions):
         self.broken: set[str] = set()  # declared names whose declaration had an error
         self.message_name: str | None = None
         self.colour_context = False  # typing an LED or a camera target: unknown names are colours
-        self.includes = Includes(self.diags, self.sources)
+        self.includes = _Includes(self.diags, self.sources)
+        self.definitions: dict[str, s.Definition] = {}  # file-level `let`s
+        self.action_blocks: dict[str, s.ActionBlock] = {}
+        self.scopes: list = []  # frames of locals (see fsmlang.expressions); None: a barrier
+        self.message_context = 0  # 0: a robot's own values; k: inside predicate context k
+        self.next_context = 0
+        self.next_slot = 0
+        self.expanding: list[str] = []  # the definitions and action blocks being expanded
+        self.expansion_left = MAX_EXPANSION
+        self.depth = 0  # expressions being typed, one inside another
+        self._reported: set = set()
 
     def error(self, code: str, message: str, span: s.Span, hint: str = "") -> None:
+        key = (code, message, span)
+        if key in self._reported:  # a definition used twice reports its own mistakes once
+            return
+        self._reported.add(key)
         self.diags.append(Diagnostic(code, message, span, hint))
 
 
@@ -91,17 +151,22 @@ class Builder(Expressions):
         messages = [d for d in decls if isinstance(d, s.MessageDecl)]
         states = [d for d in decls if isinstance(d, s.StateDecl)]
         transitions = [d for d in decls if isinstance(d, s.TransitionDecl)]
+        definitions = [d for d in decls if isinstance(d, s.Definition | s.ActionBlock)]
+        every = [d for d in decls if isinstance(d, s.EveryTick)]
+        stops = [d for d in decls if isinstance(d, s.Stop)]
         if not states and (header is not None or decls):
             self.error("E300", "the behaviour has no states", header.span if header else s.Span(path, 1, 1, 1, 2),
                        'declare where robots start: state Exploring initial { led black }')
 
-        self.declare_names(params, variables, messages)
+        self.declare_names(params, variables, messages, definitions)
         built_params = [p for p in (self.param(d) for d in params) if p]
         message = self.message(messages)
         built_vars = [v for v in (self.variable(d) for d in variables) if v]
+        every_tick = self.every_tick(every)
         state_names = self.declare_states(states)
         built_states = [self.state(d) for d in states if d.name in state_names and state_names[d.name] is d]
         built_transitions = self.transitions(transitions, state_names)
+        stop = self.stop(stops)
 
         graph = m.StateGraph(
             name=header.name if header else Path(path).stem,
@@ -112,11 +177,13 @@ class Builder(Expressions):
             message=message,
             states=tuple(built_states),
             transitions=tuple(built_transitions),
+            every_tick=every_tick,
+            stop=stop,
         )
         return Compiled(graph, self.diags, self.sources, self.usage)
 
     # ---- names ---------------------------------------------------------------------------------
-    def declare_names(self, params, variables, messages):
+    def declare_names(self, params, variables, messages, definitions=()):
         seen: dict[str, s.Span] = {}
 
         def claim(name: str, span: s.Span, what: str) -> None:
@@ -126,7 +193,7 @@ class Builder(Expressions):
                            f"rename this {what}")
             elif name in palette.TARGET_INDEX:
                 self.error("E203", f"`{name}` is a colour name", span, f"rename this {what}")
-            elif name in catalogue.PRIMITIVES:
+            elif catalogue.reserved(name):
                 self.error("E203", f"`{name}` is a built-in primitive", span, f"rename this {what}")
             else:
                 seen[name] = span
@@ -152,6 +219,16 @@ class Builder(Expressions):
                                    "enum members share the file's names; rename it")
                     else:
                         seen[member] = f.span
+        for d in definitions:
+            what = "definition" if isinstance(d, s.Definition) else "action block"
+            claim(d.name, d.name_span, what)
+            if self.usage.spans.get(d.name) is d.name_span:
+                self.usage.definitions[d.name] = (what, d.name_span)
+                (self.definitions if isinstance(d, s.Definition) else self.action_blocks)[d.name] = d
+                for formal, span in d.formals or ():
+                    if formal in seen or formal in palette.TARGET_INDEX or catalogue.reserved(formal):
+                        self.error("E203", f"parameter `{formal}` of `{d.name}` takes a declared name",
+                                   span, "choose another name")
         self.claimed = seen
 
     def param(self, d: s.ParamDecl) -> m.Param | None:
@@ -175,24 +252,33 @@ class Builder(Expressions):
         if robot and typed.type.name != robot[0]:
             self.error("E407", f"`{d.name}` configures the robot and must be a {robot[0]}, not {typed.type}",
                        d.value.span, f"it is the {robot[2]}")
+        elif (problem := catalogue.value_problem(d.name, typed.type, typed.const)) is not None:
+            self.error("E411", problem[0], d.value.span, problem[1])
+            self.broken.add(d.name)
+            return None
         self.params[d.name] = (typed.type, typed.const)
         text = self.sources[d.span.path]
         return m.Param(name=d.name, type=typed.type.name, default=typed.const,
-                       written=_slice(text, d.value.span), doc=d.doc, location=location(d.name_span))
+                       written=_slice(text, d.value.span),
+                       expr=None if isinstance(typed.expr, m.Const) else typed.expr,
+                       doc=d.doc, location=location(d.name_span))
 
     def variable(self, d: s.VarDecl) -> m.Variable | None:
         if self.usage.spans.get(d.name) is not d.name_span:
             return None
-        typed = self.expr(d.value, const=True)
+        self.owner = f"var {d.name}"  # random draws of an initial value key on it
+        typed = self.colour_expr(d.value) if d.type_name in ("target", "colour") else self.expr(d.value)
         declared = None
         if d.type_name is not None:
             declared = t.TYPE_NAMES.get(d.type_name)
             if declared is None:
                 self.error("E209", f"unknown type `{d.type_name}`", d.type_span,
                            _suggest(d.type_name, t.TYPE_NAMES) or f"one of: {', '.join(t.TYPE_NAMES)}")
-        if typed.type.kind != "error" and typed.const is None and not isinstance(typed.expr, m.Const):
-            self.error("E408", f"initial value of `{d.name}` must be a constant", d.value.span,
-                       "write a literal or arithmetic over parameters")
+        if typed.type.kind == "vector":
+            self.error("E407", f"`{d.name}` cannot hold a motion", d.value.span,
+                       "variables hold numbers, quantities, booleans, colours and targets; name a "
+                       "motion with `let`")
+            typed = typed.__class__(m.Const(type="error"), t.ERROR)
         type_ = declared or typed.type
         if declared and not declared.accepts(typed.type):
             self.error("E407", f"`{d.name}` is declared {declared} but its initial value is {typed.type}",
@@ -210,7 +296,7 @@ class Builder(Expressions):
         msg = messages[0]
         self.message_name = msg.name
         if not 1 <= msg.size <= MAX_MESSAGE_BYTES:
-            self.error("E503", f"a message of {msg.size} bytes", msg.size_span,
+            self.error("E503", f"a message of {_count(msg.size)} bytes", msg.size_span,
                        f"the range-and-bearing payload is 1 to {MAX_MESSAGE_BYTES} bytes (ARGoS: 10)")
         owner: dict[tuple[int, int], str] = {}  # (byte, bit): the field that holds it
         fields = []
@@ -229,8 +315,9 @@ class Builder(Expressions):
                 self.error("E502", f"an enum of {len(f.members)} members does not fit a byte (at most 256)", f.span,
                            "split it into two fields")
             if f.offset + size > msg.size:
-                self.error("E501", f"`{f.name}` covers bytes {f.offset}..{f.offset + size - 1} "
-                                   f"of a {msg.size}-byte message", f.span,
+                where = (f"bytes {f.offset}..{f.offset + size - 1}" if f.offset < INT_CAP
+                         else f"byte {_count(f.offset)}")
+                self.error("E501", f"`{f.name}` covers {where} of a {_count(msg.size)}-byte message", f.span,
                            f"use offsets 0..{msg.size - size} or enlarge the layout")
             bits = range(8)  # a field holds whole bytes, a flag with `bit N` one bit
             if f.bit is not None and f.encoding != "flag":
@@ -238,7 +325,7 @@ class Builder(Expressions):
                            f.bit_span or f.span, "drop `bit N`, or make the field a flag")
                 bits = ()
             elif f.bit is not None and not 0 <= f.bit <= 7:
-                self.error("E506", f"`{f.name}` at bit {f.bit}: a byte has bits 0 to 7",
+                self.error("E506", f"`{f.name}` at bit {_count(f.bit)}: a byte has bits 0 to 7",
                            f.bit_span or f.span, "bit 0 is the lowest, 7 the highest")
                 bits = ()
             elif f.bit is not None:
@@ -303,6 +390,10 @@ class Builder(Expressions):
             if typed.type.kind not in ("vector", "error"):
                 self.error("E405", f"`move` needs a motion vector, not {typed.type}", expr.span,
                            "combine motion primitives: move diffuse + 0.5 * away_from_light")
+            elif typed.type.kind == "vector" and typed.type not in (t.VECTOR, t.VELOCITY):
+                self.error("E405", f"`move` needs a motion (no unit) or a velocity (a motion times a speed), "
+                                   f"not a {typed.type}", expr.span,
+                           "e.g. move 0.5 * forward (half speed) or move forward * 5cm/s")
             motion = typed.expr
         hooks: dict[str, tuple] = {}
         for hook in d.hooks:
@@ -345,17 +436,122 @@ class Builder(Expressions):
                 guard = self.condition(d.guard, "E404", "the guard is not a boolean",
                                        "compare it: e.g. time_in_state > 5s")
             actions = self.actions(d.actions)
+            priority = d.priority or 0
+            if abs(priority) > MAX_PRIORITY:
+                self.error("E411", f"priority {_count(abs(priority))} is out of range", d.priority_span,
+                           f"priorities are integers from -{MAX_PRIORITY} to {MAX_PRIORITY}")
+                priority = 0
             if not ok:
                 self.usage.dropped_edges.append(_edge(d, states))
             else:
                 built.append(m.Transition(label=d.label, doc=d.doc, sources=tuple(n for n, _ in d.sources),
-                                          target=d.target, guard=guard, actions=actions,
+                                          target=d.target, guard=guard, actions=actions, priority=priority,
                                           location=location(d.label_span)))
+        # The order transitions are tried in: higher priority first; then as declared, where an
+        # included file's transitions come before those of the file that includes it (wherever its
+        # `include` stands).
+        rank = self.includes.file_order()
+        position = {id(tr): i for i, tr in enumerate(built)}
+        built.sort(key=lambda tr: (-tr.priority, rank.get(tr.location.path, len(rank)), position[id(tr)]))
         return built
+
+    def every_tick(self, blocks) -> tuple:
+        for extra in blocks[1:]:
+            self.error("E306", "a second `every tick` block", extra.span, "merge it into the first")
+        if not blocks:
+            return ()
+        block = blocks[0]
+        if block.hook != "tick":
+            self.error("E101", f"unexpected `{block.hook}`", block.hook_span,
+                       "write `every tick { ... }`: entry and exit belong to states")
+        self.owner = "every tick"
+        return self.actions(block.actions)
+
+    def stop(self, stops) -> m.Stop | None:
+        for extra in stops[1:]:
+            self.error("E306", "a second `stop` rule", extra.span,
+                       "a behaviour has one: combine the conditions with `or`")
+        if not stops:
+            return None
+        d = stops[0]
+        self.owner = "stop"
+        when = None
+        if d.condition is not None:
+            when = self.condition(d.condition, "E409", "`stop when` needs a condition",
+                                  "e.g. stop when time > 300s")
+        return m.Stop(when=when, location=location(d.span))
 
     # ---- actions -------------------------------------------------------------------------------
     def actions(self, actions) -> tuple:
-        return tuple(a for a in (self.action(x) for x in actions) if a is not None)
+        """A block's actions; a `let` in it names a value for the actions after it."""
+        built: list = []
+        self.scopes.append({})
+        try:
+            for x in actions:
+                if isinstance(x, s.Do):
+                    built.extend(self.do(x))
+                elif isinstance(x, s.LetAction):
+                    value = self.expr(x.value)
+                    local = self.bind_local(x.name, x.name_span, value)
+                    if local is not None and value.type.kind != "error":
+                        built.append(m.Bind(name=x.name, slot=local.slot, value=value.expr))
+                else:
+                    a = self.action(x)
+                    if a is not None:
+                        built.append(a)
+        finally:
+            self.scopes.pop()
+        return tuple(built)
+
+    def do(self, a: s.Do) -> list:
+        """``do NAME(args)``: the block's actions, typed here as if written here, after a `let`
+        for each parameter."""
+        block = self.action_blocks.get(a.name)
+        if block is None:
+            if a.name in self.definitions:
+                hint = f"`{a.name}` is a `let` (a value); `do` runs an `action` block"
+            else:
+                hint = _suggest(a.name, self.action_blocks) or 'declare it: action NAME "what it does" { ... }'
+            self.error("E204", f"no action block named `{a.name}`", a.name_span, hint)
+            return []
+        self.usage.definition_uses.add(a.name)
+        formals, given = block.formals or (), a.args or ()
+        if any(arg.keyword for arg in given):
+            self.error("E207", f"`{a.name}` takes its arguments in order, without keywords", a.span,
+                       f"write do {a.name}({', '.join(f for f, _ in formals)})")
+            return []
+        if len(given) != len(formals):
+            self.error("E402", f"`{a.name}` takes {len(formals)} argument{'s' * (len(formals) != 1)}, "
+                               f"given {len(given)}", a.span,
+                       f"it is declared: action {a.name}({', '.join(f for f, _ in formals)}) "
+                       f"(line {block.name_span.line})")
+            return []
+        if a.name in self.expanding:
+            chain = " -> ".join(self.expanding[self.expanding.index(a.name):] + [a.name])
+            self.error("E213", f"`{a.name}` runs itself ({chain})", a.span,
+                       "an action block cannot `do` itself, directly or through another")
+            return []
+        if len(self.expanding) >= MAX_EXPANSION_DEPTH:
+            self.error("E214", f"`{a.name}` is run through more than {MAX_EXPANSION_DEPTH} action blocks, "
+                               "one inside another", a.span, "run fewer blocks from blocks")
+            return []
+        values = [self.expr(arg.value) for arg in given]
+        if any(v.type.kind == "error" for v in values):
+            return []
+        binds = []
+        self.scopes.append(None)
+        self.scopes.append({})
+        try:
+            for (formal, _), value in zip(formals, values, strict=True):
+                local = _Local(self._slot(), value.type, 0,
+                               value.const if isinstance(value.expr, m.Const) else None)
+                self.scopes[-1][formal] = local
+                binds.append(m.Bind(name=formal, slot=local.slot, value=value.expr))
+            body = self._expanding(a.name, lambda: self.actions(block.actions))
+        finally:
+            self.scopes.pop()
+            self.scopes.pop()
+        return binds + list(body or ())
 
     def condition(self, e, code: str, what: str, hint: str) -> m.Expr:
         """Type ``e`` where a boolean is required (a guard, an `if`, `path when`)."""
@@ -379,7 +575,8 @@ class Builder(Expressions):
             self.usage.field_writes.add(name)
             if value.const is not None and value.type.kind == "quantity":
                 counts = value.const / f.scale
-                if a.op == "=" and (counts < 0 or counts > f.max_count + 1e-9 or abs(counts - round(counts)) > 1e-6):
+                if a.op == "=" and (not math.isfinite(counts) or counts < 0 or counts > f.max_count + 1e-9
+                                    or abs(counts - round(counts)) > 1e-6):
                     shown = t.format_quantity(value.const, value.type) if f.scale != 1 else f"{value.const:g}"
                     self.error("E502", f"{shown} does not fit `{name}` ({f.encoding}: 0..{f.max_count}"
                                        f"{' counts of ' + t.format_quantity(f.scale, type_) if f.scale != 1 else ''})",

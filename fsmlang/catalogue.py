@@ -10,9 +10,15 @@ A primitive is written ``name`` when it takes no argument (``time_in_state``, ``
 * a type name from ``fsmlang.types`` (``length``, ``number``, ``target`` ...);
 * ``pred`` — a boolean expression over a *received message*: inside it a message field's name is
   the sender's value of that field;
-* ``field`` — the name of a message field (its value is read from the chosen received message);
+* ``per_message`` — a quantity computed for each received message, like a predicate: a field's
+  name (the sender's value), ``sender.range``, ``sender.bearing``, arithmetic over them;
 * ``quantity`` — any quantity; all ``quantity`` arguments of one call share one dimension, which
-  is also the result's (``min``, ``max``, ``abs``).
+  is also the result's (``min``, ``max``, ``abs``, ``clamp``) unless ``result`` names a unit rule
+  (``sqrt``: half the dimension; ``pow``: the dimension times the constant exponent).
+
+Kinds: ``query`` (a value), ``motion`` (a vector for ``move``), ``sender`` (a value of the
+sender of a received message, only inside a predicate or a ``per_message`` argument).
+``fold`` computes a pure primitive on constants at check time (parameters may use them).
 
 Sensor ranges (camera, range-and-bearing) are the runtime's; a ``within`` left out means "as far
 as the sensor sees".
@@ -20,6 +26,8 @@ as the sensor sees".
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from fsmlang import types as t
@@ -28,18 +36,21 @@ from fsmlang import types as t
 @dataclass(frozen=True)
 class Arg:
     name: str
-    type: str  # a fsmlang.types type name, or "pred" / "field" / "quantity"
+    type: str  # a fsmlang.types type name, or "pred" / "per_message" / "quantity"
     optional: bool = False
 
 
 @dataclass(frozen=True)
 class Primitive:
     name: str
-    kind: str  # "query" (a value) | "motion" (a vector for `move`)
+    kind: str  # "query" (a value) | "motion" (a vector for `move`) | "sender" (see above)
     args: tuple[Arg, ...]
-    result: str  # a type name, or "quantity" (the dimension of the quantity arguments)
+    # a type name, "quantity" (the dimension of the quantity arguments), "per_message" (the type
+    # of that argument), "sqrt" or "pow" (unit rules, see above)
+    result: str
     doc: str
     per_site: bool = False  # draws random numbers or keeps state of its own at each call site
+    fold: Callable | None = None  # pure: its value on constant arguments, at check time
 
     @property
     def arity(self) -> tuple[int, int]:
@@ -47,11 +58,41 @@ class Primitive:
         return required, len(self.args)
 
 
-def _p(name, kind, args, result, doc, per_site=False):
-    return Primitive(name, kind, tuple(Arg(*a) for a in args), result, doc, per_site)
+def _p(name, kind, args, result, doc, per_site=False, fold=None):
+    return Primitive(name, kind, tuple(Arg(*a) for a in args), result, doc, per_site, fold)
+
+
+def _safe(fn):
+    """``fn`` on floats, with IEEE results where Python's math raises (sqrt(-1), log(0), ...)."""
+    def folded(*args):
+        try:
+            return float(fn(*args))
+        except ValueError:
+            return math.nan
+        except (OverflowError, ZeroDivisionError):
+            return math.inf
+    return folded
+
+
+def _log(x):
+    return -math.inf if x == 0 else math.log(x)
+
+
+def _round(x):
+    # half away from zero, as the runtime's numpy rounding of the same (np.round rounds half to
+    # even; the runtime uses floor(x + 0.5) on magnitudes, see runtime.sim.primitives)
+    return math.copysign(math.floor(abs(x) + 0.5), x) if math.isfinite(x) else x
+
+
+def _pow(x, n):
+    if x == 0 and n < 0:
+        return math.inf
+    return math.pow(x, n)
 
 
 WITHIN = ("within", "length", True)
+RAB_WITHIN = ("within", "length", True)
+WHERE = ("where", "pred", True)
 
 PRIMITIVES: dict[str, Primitive] = {
     p.name: p
@@ -65,12 +106,34 @@ PRIMITIVES: dict[str, Primitive] = {
            "True with probability p, drawn each time from the robot's own seeded stream.", per_site=True),
         _p("uniform", "query", [("low", "number"), ("high", "number")], "number",
            "A number drawn uniformly in [low, high) from the robot's own seeded stream.", per_site=True),
-        # --- arithmetic helpers ------------------------------------------------------------------
-        _p("min", "query", [("a", "quantity"), ("b", "quantity")], "quantity", "The smaller of a and b."),
-        _p("max", "query", [("a", "quantity"), ("b", "quantity")], "quantity", "The larger of a and b."),
-        _p("abs", "query", [("a", "quantity")], "quantity", "The magnitude of a."),
-        _p("ceil", "query", [("x", "number")], "number", "The least integer >= x."),
-        _p("floor", "query", [("x", "number")], "number", "The greatest integer <= x."),
+        _p("swarm_size", "query", [], "number", "How many robots the swarm has (failed ones included)."),
+        # --- arithmetic ------------------------------------------------------------------------
+        _p("min", "query", [("a", "quantity"), ("b", "quantity")], "quantity", "The smaller of a and b.",
+           fold=_safe(min)),
+        _p("max", "query", [("a", "quantity"), ("b", "quantity")], "quantity", "The larger of a and b.",
+           fold=_safe(max)),
+        _p("clamp", "query", [("x", "quantity"), ("low", "quantity"), ("high", "quantity")], "quantity",
+           "x limited to [low, high]: low below it, high above it.",
+           fold=_safe(lambda x, lo, hi: min(max(x, lo), hi))),
+        _p("abs", "query", [("a", "quantity")], "quantity", "The magnitude of a.", fold=_safe(abs)),
+        _p("sqrt", "query", [("x", "quantity")], "sqrt",
+           "The square root; its dimension is half x's (sqrt of an area is a length). NaN below 0.",
+           fold=_safe(math.sqrt)),
+        _p("pow", "query", [("x", "quantity"), ("n", "number")], "pow",
+           "x to the power n. A quantity with a unit takes a constant integer n (pow(2m, 2) is an "
+           "area); a plain number any n.", fold=_safe(_pow)),
+        _p("exp", "query", [("x", "number")], "number", "e to the power x.", fold=_safe(math.exp)),
+        _p("log", "query", [("x", "number")], "number",
+           "The natural logarithm (-infinite at 0, NaN below).", fold=_safe(_log)),
+        _p("sin", "query", [("a", "angle")], "number", "The sine of an angle.", fold=_safe(math.sin)),
+        _p("cos", "query", [("a", "angle")], "number", "The cosine of an angle.", fold=_safe(math.cos)),
+        _p("atan2", "query", [("y", "quantity"), ("x", "quantity")], "angle",
+           "The angle of the point (x, y) from the x axis, in (-180deg, 180deg]; y and x share a "
+           "dimension.", fold=_safe(math.atan2)),
+        _p("ceil", "query", [("x", "number")], "number", "The least integer >= x.", fold=_safe(math.ceil)),
+        _p("floor", "query", [("x", "number")], "number", "The greatest integer <= x.", fold=_safe(math.floor)),
+        _p("round", "query", [("x", "number")], "number", "The nearest integer (halves away from zero).",
+           fold=_safe(_round)),
         # --- ground, light, proximity ----------------------------------------------------------
         _p("on_nest", "query", [], "bool", "The ground sensor sees the nest region under the robot."),
         _p("light", "query", [], "number", "Total light intensity over the light sensor's 24 readings."),
@@ -78,6 +141,9 @@ PRIMITIVES: dict[str, Primitive] = {
            "The robot's x coordinate in the arena (positioning sensor; metres from the left wall)."),
         _p("position.y", "query", [], "length",
            "The robot's y coordinate in the arena (positioning sensor; metres from the bottom wall)."),
+        _p("position.heading", "query", [], "angle",
+           "The robot's orientation in the arena (positioning sensor): 0 along +x, counter-clockwise "
+           "positive, in (-180deg, 180deg]. Sent in a message as position.heading % 360deg."),
         _p("obstacle_near", "query", [WITHIN], "bool",
            "A proximity ray (24 rays, 10 cm) sees an obstacle or robot closer than `within`."),
         _p("light_lean", "query", [], "number",
@@ -95,16 +161,29 @@ PRIMITIVES: dict[str, Primitive] = {
         _p("camera.bearing", "query", [("target", "target")], "angle",
            "Bearing of the nearest blob of `target` in the robot's frame (0 ahead, left positive)."),
         # --- range-and-bearing messages received this tick ---------------------------------------
-        _p("received.any", "query", [("where", "pred")], "bool",
-           "Some message received this tick satisfies the predicate."),
-        _p("received.count", "query", [("where", "pred")], "number",
-           "How many messages received this tick satisfy the predicate."),
-        _p("received.value", "query", [("field", "field"), ("where", "pred", True)], "field",
-           "The field's value in the nearest sender's message that satisfies the predicate (0 if none)."),
-        _p("received.max", "query", [("field", "field"), ("where", "pred", True)], "field",
-           "The largest value of the field among messages satisfying the predicate (0 if none)."),
-        _p("received.distance", "query", [("where", "pred")], "length",
-           "Range to the nearest sender whose message satisfies the predicate; infinite if none."),
+        # `where` and `within` pick the messages: those satisfying the predicate, from senders at
+        # a range of at most `within`; left out, every message received.
+        _p("sender.range", "sender", [], "length",
+           "Inside a message predicate: the sender's range (range-and-bearing, m)."),
+        _p("sender.bearing", "sender", [], "angle",
+           "Inside a message predicate: the sender's bearing in the receiver's frame (0 ahead, left "
+           "positive)."),
+        _p("received.any", "query", [WHERE, RAB_WITHIN], "bool",
+           "Some message received this tick is picked (satisfies `where`, within `within`)."),
+        _p("received.count", "query", [WHERE, RAB_WITHIN], "number",
+           "How many messages received this tick are picked."),
+        _p("received.value", "query", [("of", "per_message"), WHERE, RAB_WITHIN], "per_message",
+           "`of` (e.g. a field: the sender's value) in the nearest picked sender's message (0 if none)."),
+        _p("received.max", "query", [("of", "per_message"), WHERE, RAB_WITHIN], "per_message",
+           "The largest `of` among the picked messages (0 if none)."),
+        _p("received.min", "query", [("of", "per_message"), WHERE, RAB_WITHIN], "per_message",
+           "The smallest `of` among the picked messages (0 if none)."),
+        _p("received.sum", "query", [("of", "per_message"), WHERE, RAB_WITHIN], "per_message",
+           "The sum of `of` over the picked messages (0 if none): received.sum(1m / sender.range) ..."),
+        _p("received.mean", "query", [("of", "per_message"), WHERE, RAB_WITHIN], "per_message",
+           "The mean of `of` over the picked messages (0 if none): received.mean(sender.range) ..."),
+        _p("received.distance", "query", [WHERE, RAB_WITHIN], "length",
+           "Range to the nearest picked sender; infinite if none."),
         # --- motion: each gives a vector in the robot's frame; `move` takes a weighted sum --------
         _p("diffuse", "motion", [], "vector",
            "ARGoS's diffusion: straight ahead unless the proximity rays see something, then away from it."),
@@ -123,16 +202,26 @@ PRIMITIVES: dict[str, Primitive] = {
            "Toward the nearest blob of `target`; zero when none is seen."),
         _p("keep", "motion", [("target", "target"), ("distance", "length")], "vector",
            "Toward the nearest blob of `target` when farther than `distance`, away when closer; zero at it."),
-        _p("approach_sender", "motion", [("where", "pred")], "vector",
+        _p("approach_sender", "motion", [("where", "pred"), RAB_WITHIN], "vector",
            "Toward the nearest sender (range-and-bearing) whose message satisfies the predicate; "
            "zero when none is heard."),
-        _p("keep_sender", "motion", [("where", "pred"), ("distance", "length")], "vector",
+        _p("keep_sender", "motion", [("where", "pred"), ("distance", "length"), RAB_WITHIN], "vector",
            "Toward the nearest sender whose message satisfies the predicate when farther than "
            "`distance`, away from it when closer; zero at it or when none is heard (`keep` by "
            "range-and-bearing: it follows one robot, named in its message, not the nearest blob "
            "of a colour)."),
         _p("repel", "motion", [("target", "target"), WITHIN], "vector",
            "Away from every blob of `target` closer than the distance (sum of unit vectors)."),
+        _p("away_from_senders", "motion", [WHERE, RAB_WITHIN], "vector",
+           "Away from every picked sender (range-and-bearing): the sum of unit vectors pointing "
+           "away from each; zero when none is heard."),
+        _p("toward_senders", "motion", [WHERE, RAB_WITHIN], "vector",
+           "Toward the centroid of the picked senders (range-and-bearing; unit length); zero when "
+           "none is heard or at it."),
+        _p("align_heading", "motion", [("of", "per_message"), WHERE, RAB_WITHIN], "vector",
+           "Along the mean direction of an angle the picked senders send (e.g. their `position.heading`, in "
+           "the arena's frame), as a unit vector in the robot's frame; zero when none is heard or "
+           "the directions cancel out."),
         _p("align", "motion", [("a", "target"), ("b", "target")], "vector",
            "Toward the nearest point of the segment between the nearest `a` and the nearest `b`: "
            "the heuristic optimisation's alignment between sub-nest and subgoal."),
@@ -149,6 +238,8 @@ PRIMITIVES: dict[str, Primitive] = {
            "Toward the arena point (x, y), by the positioning sensor; zero at it. With a point the "
            "robot stored (`position.x`, `position.y`), it takes the robot back to where it was."),
         _p("forward", "motion", [], "vector", "Straight ahead (unit vector)."),
+        _p("direction", "query", [("v", "motion")], "vector",
+           "v scaled to unit length (zero stays zero): move direction(v) * 5cm/s goes along v at 5 cm/s."),
         _p("hold", "motion", [], "vector", "Stay in place (zero vector)."),
     ]
 }
@@ -166,6 +257,54 @@ ROBOT_PARAMETERS: dict[str, tuple[str, float, str]] = {
 }
 
 
+# Robot parameters' allowed values (SI): outside them the robot cannot move sensibly (a speed of
+# 1e308 m/s puts robots at infinity), so the checker refuses them (E411) and so does `--set`.
+ROBOT_RANGES: dict[str, tuple[float, float]] = {  # (low, high); hard_turn_angle above 0 (it divides)
+    "max_speed": (0.0, 1.0),
+    "hard_turn_angle": (0.0, math.pi),
+    "soft_turn_angle": (0.0, math.pi),
+    "no_turn_angle": (0.0, math.pi),
+    "go_straight_angle": (0.0, math.pi),
+    "diffusion_delta": (0.0, 1.0),
+}
+
+
+def written_positionally(prim: Primitive, index: int) -> bool:
+    """Whether argument ``index`` of ``prim`` is written without its name: a required one, and a
+    `where` that comes first (``received.any(formed)``); other optional ones are named."""
+    arg = prim.args[index]
+    return not arg.optional or (index == 0 and arg.name == "where")
+
+
+def reserved(name: str) -> bool:
+    """Whether ``name`` is a primitive's and cannot be declared: one written as a bare name. A
+    primitive that needs arguments is only ever called (``round(x)``), so its name stays free
+    for the behaviour's own (a `var round` is read as ``round``)."""
+    prim = PRIMITIVES.get(name)
+    return prim is not None and prim.arity[0] == 0
+
+
 def type_of(name: str) -> t.Type:
-    """The fsmlang type named in the catalogue (not the pseudo-types pred/field/quantity)."""
-    return t.TYPE_NAMES.get(name) or {"vector": t.VECTOR}[name]
+    """The fsmlang type named in the catalogue (not the pseudo-types pred/per_message/quantity);
+    ``motion`` is a vector of any unit."""
+    return t.TYPE_NAMES.get(name) or {"vector": t.VECTOR, "motion": t.VECTOR}[name]
+
+
+def value_problem(name: str, type_: t.Type, value) -> tuple[str, str] | None:
+    """Why ``value`` cannot be parameter ``name``'s (message, hint), or None: parameters are
+    finite, and the robot's own lie within ``ROBOT_RANGES``."""
+    if isinstance(value, bool):
+        return None
+    if not math.isfinite(value):
+        return (f"parameter `{name}` is {value}: parameters must be finite",
+                "an infinite or undefined value (1/0, 0/0, 1e999) would reach the robots' sensors "
+                "and wheels; write a finite value")
+    if name in ROBOT_RANGES and type_.name == ROBOT_PARAMETERS[name][0]:
+        low, high = ROBOT_RANGES[name]
+        above = value > low if name == "hard_turn_angle" else value >= low
+        if not (above and value <= high):
+            shown = [t.format_quantity(v, type_) for v in (value, low, high)]
+            lower = f"more than {shown[1]}" if name == "hard_turn_angle" else f"at least {shown[1]}"
+            return (f"`{name}` is {shown[0]}: it must be {lower} and at most {shown[2]}",
+                    f"it is the {ROBOT_PARAMETERS[name][2]}")
+    return None

@@ -27,6 +27,10 @@ class Usage:
     state_spans: dict[str, Span] = field(default_factory=dict)
     transition_spans: dict[str, Span] = field(default_factory=dict)
     led_spans: dict[str, Span] = field(default_factory=dict)
+    # file-level `let`s and `action` blocks: name -> ("definition" | "action block", span); and
+    # those used somewhere (expanded, or run by `do`)
+    definitions: dict[str, tuple[str, Span]] = field(default_factory=dict)
+    definition_uses: set[str] = field(default_factory=set)
     # (sources, target) of transitions left out of the graph for an error already reported
     # (unknown state, repeated label): the structural checks count them, so there is no cascade.
     dropped_edges: list[tuple[tuple[str, ...], str]] = field(default_factory=list)
@@ -68,13 +72,17 @@ def unreachable_states(graph: m.StateGraph, usage: Usage):
 
 
 def dead_ends(graph: m.StateGraph, usage: Usage):
+    """Without a `stop` rule a run ends once every robot is in a terminal state, so a state that
+    no transition leaves must say that robots end there (`terminal`), or it is a mistake. With
+    one, robots may stay in any state for good: the rule ends the run."""
     sources = {src for tr in graph.transitions for src in tr.sources}
     left = sources | {src for srcs, _ in usage.dropped_edges for src in srcs}  # dropped: reported already
     for st in graph.states:
-        if not st.terminal and st.name not in left:
+        if not st.terminal and st.name not in left and graph.stop is None:
             yield Diagnostic("E303", f"no transition leaves `{st.name}`", _span(st.location),
-                             f"add one, or mark it `terminal` if robots are meant to stay: "
-                             f"state {st.name} terminal {{ ... }}")
+                             f"add one; or mark it `terminal` if robots are meant to end there "
+                             f"(state {st.name} terminal {{ ... }}); or, for a controller that runs "
+                             f"for ever, declare `stop never` (or `stop when COND`)")
         if st.terminal and st.name in sources:
             first = next(tr for tr in graph.transitions if st.name in tr.sources)
             yield Diagnostic("E305", f"`{st.name}` is terminal but transition `{first.label}` leaves it",
@@ -120,6 +128,11 @@ def unused_names(graph: m.StateGraph, usage: Usage):
     for v in graph.variables:
         if v.name not in usage.var_reads:
             yield Diagnostic("W601", f"variable `{v.name}` is never read", _span(v.location), "remove it")
+    for name, (kind, span) in usage.definitions.items():
+        if name not in usage.definition_uses:
+            use = f"do {name}" if kind == "action block" else name
+            yield Diagnostic("W603", f"{kind} `{name}` is never used", span,
+                             f"remove it, or use it: {use}")
 
 
 def message_traffic(graph: m.StateGraph, usage: Usage):

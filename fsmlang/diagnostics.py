@@ -26,7 +26,7 @@ _TABLE = [
     ("E101", "error", "unexpected token"),
     ("E102", "error", "unexpected end of file"),
     ("E103", "error", "file too large"),
-    ("E104", "error", "expression nested too deeply"),
+    ("E104", "error", "nested too deeply"),
     ("E105", "error", "included file missing or included twice"),
     ("E106", "error", "missing or misplaced `behavior` header"),
     # names
@@ -43,6 +43,8 @@ _TABLE = [
     ("E210", "error", "more than one message layout"),
     ("E211", "error", "duplicate message field or enum member"),
     ("E212", "error", "state says something twice"),
+    ("E213", "error", "definition or action block uses itself"),
+    ("E214", "error", "definition or action block expands too far"),
     # graph structure
     ("E300", "error", "no initial state"),
     ("E301", "error", "more than one initial state"),
@@ -50,6 +52,7 @@ _TABLE = [
     ("E303", "error", "non-terminal state with no way out"),
     ("W304", "warning", "transition shadowed by an earlier unconditional one"),
     ("E305", "error", "terminal state with outgoing transitions"),
+    ("E306", "error", "declared twice (`stop`, `every tick`)"),
     # types and units
     ("E400", "error", "operands of incompatible types"),
     ("E401", "error", "comparison of incompatible types"),
@@ -61,7 +64,8 @@ _TABLE = [
     ("E407", "error", "assigned value of the wrong type"),
     ("E408", "error", "value must be a constant"),
     ("E409", "error", "condition is not a boolean"),
-    ("E410", "error", "message field used where it has no meaning"),
+    ("E410", "error", "message value used where it has no meaning"),
+    ("E411", "error", "number out of range"),
     # message layout
     ("E500", "error", "message fields overlap"),
     ("E501", "error", "message field past the layout's size"),
@@ -74,6 +78,7 @@ _TABLE = [
     ("W600", "warning", "unused parameter"),
     ("W601", "warning", "unused variable"),
     ("W602", "warning", "two states show the same LED colour"),
+    ("W603", "warning", "unused definition or action block"),
 ]
 
 CODES: dict[str, Code] = {c: Code(c, s, t) for c, s, t in _TABLE}

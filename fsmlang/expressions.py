@@ -2,8 +2,16 @@
 and folded when constant; calls of the catalogue checked against their signatures.
 
 :class:`Expressions` is the half of the builder that types expressions; it reads the names the
-builder has declared (``params``, ``vars``, ``fields``, ``enum_members``) and reports through
-its ``error``.
+builder has declared (``params``, ``vars``, ``fields``, ``enum_members``, ``definitions``) and
+reports through its ``error``.
+
+Names bound by ``let`` (in an expression, or in a block) are *locals*: each binding gets a slot,
+unique in the graph, and its uses are ``Ref(scope="local", slot=...)``. A file-level ``let``
+(a definition) and an ``action`` block are expanded where they are used, typed there as if they
+were written there (the same call-site keys, the sender's fields inside a predicate); their
+parameters are bound like locals. A scope is a list of frames; a ``None`` frame is a barrier
+that an expansion puts up, so that a definition sees its own parameters and the file's names,
+never the locals of the place it is used in.
 """
 
 from __future__ import annotations
@@ -17,6 +25,12 @@ from fsmlang import catalogue, palette
 from fsmlang import model as m
 from fsmlang import syntax as s
 from fsmlang import types as t
+
+MAX_EXPANSION_DEPTH = 64  # definitions and action blocks expanded one inside another
+MAX_EXPRESSION_DEPTH = 200  # an expression with the definitions in it expanded (the parser's limit)
+MAX_EXPANSION = 20_000  # expression nodes typed through definitions and action blocks, in all:
+# each use of a definition types it afresh, so ten definitions each using the one before twice
+# would be a thousand copies of the first; past this the file is refused (E214)
 
 
 def _suggest(name: str, candidates) -> str:
@@ -38,14 +52,48 @@ def _const(type_: t.Type, value) -> _Typed:
     return _Typed(m.Const(type=type_.name, value=value), type_, value)
 
 
+@dataclass
+class _Local:
+    slot: int
+    type: t.Type
+    context: int  # 0: a robot's value; k > 0: a value of each message of predicate context k
+    const: float | bool | None = None
+
+
+class _Expansion(Exception):
+    """Raised out of a definition or action block that expands too far (reported once)."""
+
+
 class Expressions:
     """Expression typing, mixed into :class:`fsmlang.builder.Builder`."""
+
+    # the builder sets these up (see Builder.__init__)
+    scopes: list
+    message_context: int
+    next_context: int
+    next_slot: int
+    expanding: list
+    expansion_left: int
+    depth: int
 
     def expr(self, e, const: bool = False, message: bool = False) -> _Typed:
         """Type ``e``. ``const``: only literals and parameters may appear (declarations).
         ``message``: inside a message predicate, field names mean the sender's values."""
         method = getattr(self, "_" + type(e).__name__.lower())
-        return method(e, const, message)
+        if self.expanding:
+            self.expansion_left -= 1
+            if self.expansion_left < 0:
+                raise _Expansion()
+        if self.depth >= MAX_EXPRESSION_DEPTH:  # only through definitions: the parser bounds the rest
+            self.error("E104", f"expression nested more than {MAX_EXPRESSION_DEPTH} levels deep, with the "
+                               "definitions in it written out", e.span,
+                       "a definition used in a definition used in ...: name a part with `let` or a `var`")
+            return _ERR
+        self.depth += 1
+        try:
+            return method(e, const, message)
+        finally:
+            self.depth -= 1
 
     def colour_expr(self, e, message: bool = False) -> _Typed:
         """Type an LED colour or a camera target: a name that is not defined is an unknown colour."""
@@ -55,6 +103,65 @@ class Expressions:
         finally:
             self.colour_context = saved
 
+    def message_expr(self, e) -> _Typed:
+        """Type ``e`` as a value of each received message: a new predicate context."""
+        saved = self.message_context
+        self.next_context += 1
+        self.message_context = self.next_context
+        try:
+            return self.expr(e, message=True)
+        finally:
+            self.message_context = saved
+
+    def robot_expr(self, e, kind: str = "") -> _Typed:
+        """Type ``e`` as a value of the robot itself (a call's argument, even inside a predicate)."""
+        saved = self.message_context
+        self.message_context = 0
+        try:
+            return self.colour_expr(e) if kind == "target" else self.expr(e)
+        finally:
+            self.message_context = saved
+
+    # ---- locals --------------------------------------------------------------------------------
+    def lookup_local(self, name: str) -> _Local | None:
+        for frame in reversed(self.scopes):
+            if frame is None:
+                return None
+            if name in frame:
+                return frame[name]
+        return None
+
+    def bind_local(self, name: str, span: s.Span, typed: _Typed) -> _Local | None:
+        """A new local ``name`` in the innermost frame (None, reported, where the name is taken)."""
+        taken = self.taken_name(name)
+        if taken:
+            self.error("E203", f"`{name}` {taken}", span, "choose another name for the `let`")
+            return None
+        if typed.type.kind in ("error",):
+            local = _Local(self._slot(), t.ERROR, self.message_context)
+        else:
+            local = _Local(self._slot(), typed.type, self.message_context,
+                           typed.const if isinstance(typed.expr, m.Const) else None)
+        self.scopes[-1][name] = local
+        return local
+
+    def taken_name(self, name: str) -> str:
+        """Why ``name`` cannot be a local or a parameter of a definition ("" when it can)."""
+        if name in self.claimed:
+            return f"is already declared (line {self.claimed[name].line})"
+        if name in palette.TARGET_INDEX:
+            return "is a colour name"
+        if catalogue.reserved(name):
+            return "is a built-in primitive"
+        if self.lookup_local(name) is not None:
+            return "is already bound by a `let` here"
+        return ""
+
+    def _slot(self) -> int:
+        self.next_slot += 1
+        return self.next_slot
+
+    # ---- leaves --------------------------------------------------------------------------------
     def _number(self, e: s.Number, const, message):
         if e.unit:
             type_, factor = t.UNITS[e.unit]
@@ -68,10 +175,23 @@ class Expressions:
         name = e.dotted
         if len(e.parts) == 2 and e.parts[1] in self.fields and e.parts[0] == self.message_name:  # Data.field
             name = e.parts[1]
+        local = self.lookup_local(name) if len(e.parts) == 1 else None
+        if local is not None:
+            if local.context and local.context != self.message_context:
+                self.error("E410", f"`{name}` is a value of each message of an enclosing predicate; "
+                                   "it has no meaning inside another call", e.span,
+                           "bind it outside the predicate, or write the value out here")
+                return _ERR
+            if local.type.kind == "error":
+                return _ERR
+            return _Typed(m.Ref(type=local.type.name, scope="local", name=name, slot=local.slot),
+                          local.type, local.const)
         if name in self.params:
             self.usage.param_reads.add(name)
             type_, value = self.params[name]
             return _Typed(m.Ref(type=type_.name, scope="param", name=name), type_, value)
+        if name in self.definitions:
+            return self._expand_definition(name, None, e.span, const, message)
         if name in palette.COLOUR_INDEX:
             return _Typed(m.Const(type="colour", targets=(name,)), t.COLOUR)
         if name in palette.LANDMARKS:
@@ -98,14 +218,19 @@ class Expressions:
         if prim is not None:
             return self._call(s.Call(e, (), e.span), const, message)
         if name in self.claimed:  # declared but unusable (e.g. a parameter with an error)
-            if self.kinds.get(name) == "parameter" and name not in self.broken:
-                self.usage.param_reads.add(name)
-                self.error("E204", f"parameter `{name}` is used before its declaration "
+            kind = self.kinds.get(name)
+            if kind in ("parameter", "variable") and name not in self.broken:
+                if kind == "parameter":
+                    self.usage.param_reads.add(name)
+                else:
+                    self.usage.var_reads.add(name)
+                self.error("E204", f"{kind} `{name}` is used before its declaration "
                                    f"(line {self.claimed[name].line})", e.span,
-                           f"parameters are read in order: move `param {name}` above this line")
+                           f"{kind}s are read in order: move `{'param' if kind == 'parameter' else 'var'} "
+                           f"{name}` above this line")
             return _ERR
         known = list(self.params) + list(self.vars) + list(self.fields) + list(palette.TARGET_INDEX) \
-            + list(catalogue.PRIMITIVES)
+            + list(catalogue.PRIMITIVES) + list(self.definitions)
         suggestion = _suggest(name, known)
         colour = _suggest(name, palette.TARGET_INDEX)
         if self.colour_context and (colour or not suggestion):
@@ -114,19 +239,116 @@ class Expressions:
                                  f"{' and '.join(palette.LANDMARKS)}")
             return _ERR
         self.error("E204", f"`{name}` is not defined", e.span,
-                   suggestion or "declare it with `param` or `var`, or check the spelling")
+                   suggestion or "declare it with `param`, `var` or `let`, or check the spelling")
         return _ERR
 
+    # ---- definitions (file-level `let`) --------------------------------------------------------
+    def _expand_definition(self, name, args, span, const, message):
+        d = self.definitions[name]
+        self.usage.definition_uses.add(name)
+        formals = d.formals or ()
+        given = args or ()
+        if any(a.keyword for a in given):
+            self.error("E207", f"`{name}` takes its arguments in order, without keywords", span,
+                       f"write {name}({', '.join(f for f, _ in formals)})")
+            return _ERR
+        if len(given) != len(formals):
+            self.error("E402", f"`{name}` takes {len(formals)} argument{'s' * (len(formals) != 1)}, "
+                               f"given {len(given)}", span,
+                       f"it is declared: let {name}({', '.join(f for f, _ in formals)}) (line {d.name_span.line})")
+            return _ERR
+        if name in self.expanding:
+            chain = " -> ".join(self.expanding[self.expanding.index(name):] + [name])
+            self.error("E213", f"`{name}` refers to itself ({chain})", span,
+                       "a definition cannot use itself; write the value out")
+            return _ERR
+        if len(self.expanding) >= MAX_EXPANSION_DEPTH:
+            self.error("E214", f"`{name}` is used through more than {MAX_EXPANSION_DEPTH} definitions "
+                               "and action blocks, one inside another", span,
+                       "name a part with a `var` instead")
+            return _ERR
+        values = [self.expr(a.value, const, message) for a in given]
+        if any(v.type.kind == "error" for v in values):
+            return _ERR
+        self.scopes.append(None)
+        self.scopes.append({})
+        locals_ = []
+        try:
+            for (formal, _), value in zip(formals, values, strict=True):
+                local = _Local(self._slot(), value.type, self.message_context,
+                               value.const if isinstance(value.expr, m.Const) else None)
+                self.scopes[-1][formal] = local
+                locals_.append((formal, local, value))
+            body = self._expanding(name, lambda: self.expr(d.value, const, message))
+        finally:
+            self.scopes.pop()
+            self.scopes.pop()
+        if body is None or body.type.kind == "error":
+            return _ERR
+        for formal, local, value in reversed(locals_):
+            body = _let(formal, local.slot, value, body)
+        return body
+
+    def _expanding(self, name, build):
+        """``build()`` with ``name`` on the expansion stack; None where it expands too far."""
+        outermost = not self.expanding
+        if outermost:
+            self.expansion_left = MAX_EXPANSION
+        self.expanding.append(name)
+        try:
+            return build()
+        except _Expansion:
+            if not outermost:
+                raise
+            d = self.definitions.get(name) or self.action_blocks.get(name)
+            self.error("E214", f"`{name}` expands to more than {MAX_EXPANSION:,} expressions",
+                       d.name_span if d is not None else self.usage.spans.get(name),
+                       "definitions that use each other several times multiply; compute a part "
+                       "once in a `var` or a `let`")
+            return None
+        finally:
+            self.expanding.pop()
+
+    # ---- let ... in ... ------------------------------------------------------------------------
+    def _let(self, e: s.Let, const, message):
+        self.scopes.append({})
+        bound = []
+        try:
+            for b in e.bindings:
+                value = self.expr(b.value, const, message)
+                local = self.bind_local(b.name, b.name_span, value)
+                if local is None or value.type.kind == "error":
+                    continue
+                bound.append((b.name, local, value))
+            body = self.expr(e.body, const, message)
+        finally:
+            self.scopes.pop()
+        if body.type.kind == "error" or len(bound) != len(e.bindings):
+            return _ERR
+        for name, local, value in reversed(bound):
+            body = _let(name, local.slot, value, body)
+        return body
+
+    # ---- calls ---------------------------------------------------------------------------------
     def _call(self, e: s.Call, const, message):
         name = e.callee.dotted
+        if name in self.definitions:
+            return self._expand_definition(name, e.args, e.span, const, message)
         prim = catalogue.PRIMITIVES.get(name)
         if prim is None:
             self.error("E206", f"no primitive named `{name}`", e.callee.span,
-                       _suggest(name, catalogue.PRIMITIVES) or "see the catalogue in the README")
+                       _suggest(name, list(catalogue.PRIMITIVES) + list(self.definitions))
+                       or "see the primitives in docs/language.md, or define it with `let`")
             return _ERR
-        if const:
+        if const and prim.fold is None:
             self.error("E408", f"`{name}` is measured at run time; here only constants may appear", e.span,
                        "use parameters and literals; measure it in an action: on entry { NAME = ... }")
+            return _ERR
+        if prim.kind == "sender" and not message:
+            self.error("E410", f"`{name}` is the sender's: it has a meaning only inside a message "
+                               "predicate (`where:`) or a value of each message", e.span,
+                       f"e.g. received.count(where: {name} < 30cm)" if name == "sender.range"
+                       else f"e.g. received.mean({name})")
             return _ERR
         bound: dict[str, s.Argument] = {}
         positional = [a for a in e.args if a.keyword is None]
@@ -154,33 +376,35 @@ class Expressions:
                        f"signature: {signature(prim)}")
             return _ERR
         args: dict[str, m.Expr] = {}
+        typed_args: dict[str, _Typed] = {}
         quantity_dim: t.Type | None = None
-        field_type: t.Type | None = None
+        per_message: t.Type | None = None
         failed = False
         for spec in prim.args:
             if spec.name not in bound:
                 continue
             arg = bound[spec.name]
             if spec.type == "pred":
-                typed = self.expr(arg.value, message=True)
+                typed = self.message_expr(arg.value)
                 if typed.type.kind not in ("bool", "error"):
                     self.error("E403", f"`{spec.name}` of `{name}` must be a condition on the received "
                                        f"message, not {typed.type}", arg.value.span,
                                "e.g. received.any(request and robot_id != id)")
                     failed = True
-            elif spec.type == "field":
-                target = arg.value
-                fname = target.parts[-1] if isinstance(target, s.Name) else None
-                if fname not in self.fields:
-                    self.error("E410", f"`{spec.name}` of `{name}` must name a message field", arg.value.span,
-                               f"fields: {', '.join(self.fields) or 'none declared'}")
+            elif spec.type == "per_message":
+                typed = self.message_expr(arg.value)
+                allowed = ("quantity", "bool", "error") if prim.name == "received.value" else ("quantity", "error")
+                if typed.type.kind not in allowed:
+                    self.error("E403", f"`{spec.name}` of `{name}` must be a quantity of each received "
+                                       f"message, not {typed.type}", arg.value.span,
+                               "a field's name (the sender's value), `sender.range`, `sender.bearing`, "
+                               "or arithmetic over them")
                     failed = True
-                    continue
-                typed = self.expr(s.Name((fname,), target.span), message=True)
-                field_type = typed.type
+                per_message = typed.type
             else:
-                typed = (self.colour_expr(arg.value, message=message) if spec.type == "target"
-                         else self.expr(arg.value, message=message))
+                typed = (self.robot_expr(arg.value, spec.type) if message
+                         else self.colour_expr(arg.value) if spec.type == "target"
+                         else self.expr(arg.value, const))
                 if spec.type == "quantity":
                     if typed.type.kind not in ("quantity", "error"):
                         self.error("E403", f"`{spec.name}` of `{name}` must be a quantity, not {typed.type}",
@@ -191,25 +415,63 @@ class Expressions:
                             quantity_dim = typed.type
                         elif quantity_dim != typed.type:
                             self.error("E403", f"`{name}` mixes {quantity_dim} and {typed.type}", arg.value.span,
-                                       "both arguments need the same unit dimension")
+                                       "its arguments need the same unit dimension")
                             failed = True
+                elif spec.type == "motion":
+                    if typed.type.kind not in ("vector", "error"):
+                        self.error("E403", f"`{spec.name}` of `{name}` must be a motion, not {typed.type}",
+                                   arg.value.span, "e.g. direction(approach(red) + diffuse)")
+                        failed = True
                 else:
                     expected = catalogue.type_of(spec.type)
                     if not expected.accepts(typed.type):
+                        hint = f"signature: {signature(prim)}"
+                        if typed.type == t.NUMBER and expected.name in _UNIT_EXAMPLES:
+                            hint = f"give the number a unit, e.g. {_UNIT_EXAMPLES[expected.name]}"
                         self.error("E403", f"`{spec.name}` of `{name}` must be {expected}, not {typed.type}",
-                                   arg.value.span, f"signature: {signature(prim)}")
+                                   arg.value.span, hint)
                         failed = True
             args[spec.name] = typed.expr
-        if failed:
+            typed_args[spec.name] = typed
+        if failed or any(v.type.kind == "error" for v in typed_args.values()):
             return _ERR
-        if prim.result == "quantity":
-            result = quantity_dim or t.NUMBER
-        elif prim.result == "field":
-            result = field_type or t.NUMBER
-        else:
-            result = catalogue.type_of(prim.result)
+        result = self._result_type(prim, quantity_dim, per_message, typed_args, e)
+        if result is None:
+            return _ERR
+        if prim.fold is not None:
+            values = [typed_args[a.name].const for a in prim.args if a.name in typed_args]
+            if all(v is not None and not isinstance(v, bool) for v in values):
+                value = prim.fold(*values)
+                if all(isinstance(typed_args[a].expr, m.Const) for a in typed_args):
+                    return _Typed(m.Const(type=result.name, value=value), result, value)
+                return _Typed(m.Call(type=result.name, name=name, args=args), result, value)
         site = self._site(site_text(m.Call(type=result.name, name=name, args=args))) if prim.per_site else 0
         return _Typed(m.Call(type=result.name, name=name, args=args, site=site), result)
+
+    def _result_type(self, prim, quantity_dim, per_message, typed_args, e) -> t.Type | None:
+        if prim.result == "quantity":
+            return quantity_dim or t.NUMBER
+        if prim.result == "per_message":
+            return per_message or t.NUMBER
+        if prim.result == "sqrt":
+            x = typed_args["x"].type
+            if any(d % 2 for d in x.dim):
+                self.error("E403", f"`sqrt` of {x}: its dimension has an odd power", e.span,
+                           "the square root of an area is a length; of a length it has no unit: "
+                           "divide by a unit first, e.g. sqrt(d / 1m)")
+                return None
+            return t.quantity(tuple(d // 2 for d in x.dim))
+        if prim.result == "pow":
+            x, n = typed_args["x"], typed_args["n"]
+            if x.type == t.NUMBER:
+                return t.NUMBER
+            k = n.const
+            if k is None or isinstance(k, bool) or not math.isfinite(k) or k != int(k) or abs(k) > 16:
+                self.error("E403", f"`pow` of {x.type} needs a constant integer exponent (|n| <= 16)",
+                           e.span, "e.g. pow(d, 2) is an area; a plain number takes any exponent: pow(x / 1m, 1.5)")
+                return None
+            return t.quantity(tuple(d * int(k) for d in x.type.dim))
+        return catalogue.type_of(prim.result)
 
     def _site(self, text: str) -> int:
         """The key of a call site of a primitive that draws random numbers or keeps state per
@@ -229,6 +491,7 @@ class Expressions:
                 return key
             salt += 1
 
+    # ---- operators -----------------------------------------------------------------------------
     def _unary(self, e: s.Unary, const, message):
         operand = self.expr(e.operand, const, message)
         ty = operand.type
@@ -269,6 +532,7 @@ class Expressions:
 
     def _binary_type(self, op, a: t.Type, b: t.Type, e) -> t.Type | None:
         q = a.kind == "quantity" and b.kind == "quantity"
+        vectors = "vector" in (a.kind, b.kind)
         if op in ("and", "or"):
             if a.kind == b.kind == "bool":
                 return t.BOOL
@@ -278,25 +542,32 @@ class Expressions:
                 return t.TARGET
             self.error("E400", f"`|` joins camera targets (colours, goal, nest), not {a} and {b}", e.span)
         elif op in ("+", "-"):
-            if (q and a == b) or (a.kind == b.kind == "vector"):
+            if (q or a.kind == b.kind == "vector") and a == b:
                 return a
+            hint = _unit_hint(a, b)
+            if a.kind == b.kind == "vector":
+                hint = ("a velocity (a motion times a speed) and a plain motion do not add: multiply "
+                        "both by a speed, or neither")
+            elif vectors:
+                hint = "motions add to motions; weight them by plain numbers: diffuse + 0.5 * toward_light"
             self.error("E400", f"cannot {'add' if op == '+' else 'subtract'} {b} {'to' if op == '+' else 'from'} {a}",
-                       e.span, _unit_hint(a, b) or ("motions add to motions; weight them by plain numbers: "
-                                                    "diffuse + 0.5 * toward_light"
-                                                    if "vector" in (a.kind, b.kind) else ""))
+                       e.span, hint)
         elif op == "*":
             if q:
                 return a.times(b)
-            if {a.kind, b.kind} == {"vector", "quantity"} and (a == t.NUMBER or b == t.NUMBER):
-                return t.VECTOR
+            if {a.kind, b.kind} == {"vector", "quantity"}:
+                return a.times(b)  # a weight: a number keeps the motion's unit, a speed makes a velocity
             self.error("E400", f"cannot multiply {a} by {b}", e.span,
-                       "motions are weighted by plain numbers: 0.5 * diffuse")
+                       "motions are weighted by numbers (0.5 * diffuse) or speeds (forward * 5cm/s)")
         elif op == "/":
-            if q:
+            if q or (a.kind == "vector" and b.kind == "quantity"):
                 return a.over(b)
-            if a.kind == "vector" and b == t.NUMBER:
-                return t.VECTOR
             self.error("E400", f"cannot divide {a} by {b}", e.span)
+        elif op == "%":
+            if q and (a == b or b == t.NUMBER):
+                return a
+            self.error("E400", f"`%` needs two quantities of one dimension, not {a} and {b}", e.span,
+                       _unit_hint(a, b) or "e.g. time % 10s, heading % 360deg, ticks_in_state % 5")
         else:  # comparisons
             if q and a == b:
                 return t.BOOL
@@ -330,6 +601,14 @@ class Expressions:
                       result, value)
 
 
+def _let(name: str, slot: int, value: _Typed, body: _Typed) -> _Typed:
+    """``let name = value in body``; a constant body needs no binding."""
+    if isinstance(body.expr, m.Const):
+        return body
+    return _Typed(m.Let(type=body.type.name, name=name, slot=slot, value=value.expr, body=body.expr),
+                  body.type, body.const)
+
+
 def _fold(op, a, b):
     if a is None or b is None or isinstance(a, bool) != isinstance(b, bool):
         return None
@@ -337,10 +616,11 @@ def _fold(op, a, b):
         return {
             "+": lambda: a + b, "-": lambda: a - b, "*": lambda: a * b,
             "/": lambda: a / b if b != 0 else math.copysign(math.inf, a) if a else math.nan,
+            "%": lambda: a % b if b != 0 and math.isfinite(a) else math.nan,
             "==": lambda: a == b, "!=": lambda: a != b, "<": lambda: a < b, "<=": lambda: a <= b,
             ">": lambda: a > b, ">=": lambda: a >= b, "and": lambda: a and b, "or": lambda: a or b,
         }[op]()
-    except (KeyError, OverflowError):
+    except (KeyError, OverflowError, ValueError):
         return None
 
 
@@ -373,9 +653,9 @@ def signature(prim: catalogue.Primitive) -> str:
 # The text a call site's key is hashed from (format "site/1"). Every random draw of a run
 # depends on it, so it is fixed here, apart from the printer (whose output is for people and may
 # change): numbers as 6 significant digits in their display unit, calls with their optional
-# arguments named, infix operators parenthesised by precedence.
+# arguments named (a `where` written first excepted), infix operators parenthesised by precedence.
 _SITE_PRECEDENCE = {"or": 1, "and": 2, "==": 4, "!=": 4, "<": 4, "<=": 4, ">": 4, ">=": 4, "|": 5,
-                    "+": 6, "-": 6, "*": 7, "/": 7}
+                    "+": 6, "-": 6, "*": 7, "/": 7, "%": 7}
 
 
 def site_text(e: m.Expr, parent: int = 0) -> str:
@@ -391,8 +671,10 @@ def site_text(e: m.Expr, parent: int = 0) -> str:
     if isinstance(e, m.Call):
         if not e.args:
             return e.name
-        written = [(a, e.args[a.name]) for a in catalogue.PRIMITIVES[e.name].args if a.name in e.args]
-        inner = ", ".join(f"{a.name}: {site_text(v)}" if a.optional else site_text(v) for a, v in written)
+        prim = catalogue.PRIMITIVES[e.name]
+        written = [(i, a, e.args[a.name]) for i, a in enumerate(prim.args) if a.name in e.args]
+        inner = ", ".join(site_text(v) if catalogue.written_positionally(prim, i) else f"{a.name}: {site_text(v)}"
+                          for i, a, v in written)
         return f"{e.name}({inner})"
     if isinstance(e, m.Unary):
         return ("not " if e.op == "not" else "-") + site_text(e.operand, 8)
@@ -403,4 +685,40 @@ def site_text(e: m.Expr, parent: int = 0) -> str:
     if isinstance(e, m.Cond):
         text = f"if {site_text(e.condition)} then {site_text(e.then)} else {site_text(e.otherwise)}"
         return f"({text})" if parent else text
+    if isinstance(e, m.Let):
+        text = f"let {e.name} = {site_text(e.value)} in {site_text(e.body)}"
+        return f"({text})" if parent else text
     raise TypeError(type(e))
+
+
+def evaluate_constant(e: m.Expr, params: dict):
+    """The value of a constant expression (a parameter's default) given every parameter's value:
+    how an override of one parameter reaches those computed from it."""
+    stack_locals: dict[int, object] = {}
+
+    def ev(x):
+        if isinstance(x, m.Const):
+            return x.value
+        if isinstance(x, m.Ref):
+            return stack_locals[x.slot] if x.scope == "local" else params[x.name]
+        if isinstance(x, m.Unary):
+            v = ev(x.operand)
+            return (not v) if x.op == "not" else -v
+        if isinstance(x, m.Binary):
+            value = _fold(x.op, ev(x.left), ev(x.right))
+            if value is None:
+                raise ValueError(f"cannot compute `{x.op}`")
+            return value
+        if isinstance(x, m.Cond):
+            return ev(x.then) if ev(x.condition) else ev(x.otherwise)
+        if isinstance(x, m.Let):
+            stack_locals[x.slot] = ev(x.value)
+            return ev(x.body)
+        if isinstance(x, m.Call):
+            prim = catalogue.PRIMITIVES[x.name]
+            if prim.fold is None:
+                raise ValueError(f"`{x.name}` is not a constant")
+            return prim.fold(*[ev(x.args[a.name]) for a in prim.args if a.name in x.args])
+        raise TypeError(type(x))
+
+    return ev(e)

@@ -40,8 +40,10 @@ class Const(Node):
 class Ref(Node):
     kind: Literal["ref"] = "ref"
     type: str
-    scope: Literal["param", "var", "field", "received"]  # received: the sender's field value
+    # received: the sender's field value; local: a value bound by `let` (the Let or Bind of `slot`)
+    scope: Literal["param", "var", "field", "received", "local"]
     name: str
+    slot: int = 0  # for locals: the binding's slot, unique in the graph
 
 
 class Call(Node):
@@ -62,7 +64,7 @@ class Unary(Node):
 class Binary(Node):
     kind: Literal["binary"] = "binary"
     type: str
-    op: Literal["+", "-", "*", "/", "==", "!=", "<", "<=", ">", ">=", "and", "or", "|"]
+    op: Literal["+", "-", "*", "/", "%", "==", "!=", "<", "<=", ">", ">=", "and", "or", "|"]
     left: Expr
     right: Expr
 
@@ -75,7 +77,17 @@ class Cond(Node):
     otherwise: Expr
 
 
-Expr = Annotated[Const | Ref | Call | Unary | Binary | Cond, Field(discriminator="kind")]
+class Let(Node):
+    """``let NAME = value in body``: value computed once, read in body as Ref(scope="local", slot)."""
+    kind: Literal["let"] = "let"
+    type: str  # the body's
+    name: str
+    slot: int
+    value: Expr
+    body: Expr
+
+
+Expr = Annotated[Const | Ref | Call | Unary | Binary | Cond | Let, Field(discriminator="kind")]
 
 
 # ---- actions ----------------------------------------------------------------------------------
@@ -96,7 +108,15 @@ class If(Node):
     otherwise: tuple[Action, ...] = ()
 
 
-Action = Annotated[Assign | If, Field(discriminator="kind")]
+class Bind(Node):
+    """``let NAME = value`` in a block: read by the actions after it as Ref(scope="local", slot)."""
+    kind: Literal["let"] = "let"
+    name: str
+    slot: int
+    value: Expr
+
+
+Action = Annotated[Assign | If | Bind, Field(discriminator="kind")]
 
 
 # ---- declarations -----------------------------------------------------------------------------
@@ -107,6 +127,9 @@ class Param(Node):
     type: str
     default: float | bool  # SI units
     written: str  # the default as the author wrote it, e.g. "70cm"
+    # the default's expression when it reads earlier parameters (None: a literal): an override of
+    # those (`--set`) reaches this parameter through it
+    expr: Expr | None = None
     doc: str = ""
     location: Location
 
@@ -114,7 +137,7 @@ class Param(Node):
 class Variable(Node):
     name: str
     type: str
-    initial: Expr  # constant over params
+    initial: Expr  # evaluated for each robot at the start, in declaration order
     doc: str = ""
     location: Location
 
@@ -166,6 +189,13 @@ class Transition(Node):
     target: str
     guard: Expr | None = None  # None: always
     actions: tuple[Action, ...] = ()
+    priority: int = 0  # `priority N`: tried before the transitions of lower priority
+    location: Location
+
+
+class Stop(Node):
+    """When a run ends (besides the tick cap): once ``when`` holds for every robot; never when None."""
+    when: Expr | None = None
     location: Location
 
 
@@ -177,7 +207,11 @@ class StateGraph(Node):
     variables: tuple[Variable, ...] = ()
     message: Message | None = None
     states: tuple[State, ...]
-    transitions: tuple[Transition, ...]  # in evaluation order
+    # in evaluation order: by priority (higher first), then as declared, an included file's
+    # transitions before those of the file that includes it
+    transitions: tuple[Transition, ...]
+    every_tick: tuple[Action, ...] = ()  # `every tick { ... }`: every robot, before its transitions
+    stop: Stop | None = None  # None: the default rule (every robot terminal, or the path settled)
 
     def state(self, name: str) -> State:
         return next(s for s in self.states if s.name == name)
@@ -187,5 +221,6 @@ class StateGraph(Node):
         return next(s for s in self.states if s.initial)
 
 
-for _model in (Call, Unary, Binary, Cond, If, Assign, Variable, State, Transition, StateGraph):
+for _model in (Call, Unary, Binary, Cond, Let, If, Assign, Bind, Param, Variable, State, Transition, Stop,
+               StateGraph):
     _model.model_rebuild()

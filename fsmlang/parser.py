@@ -78,7 +78,8 @@ def _parser() -> Lark:
 
 # How a terminal reads in "expected ..." messages.
 _TERMINAL_WORDS = {
-    "NAME": "a name", "QUANTITY": "a number", "INT": "an integer", "STRING": 'a "string"',
+    "NAME": "a name", "QUANTITY": "a number", "INT": "an integer", "SIGNED_INT": "an integer",
+    "STRING": 'a "string"',
     "UNIT_NAME": "`in UNIT`", "COMPARE": "a comparison", "ADD_OP": "`+` or `-`", "MUL_OP": "`*` or `/`",
     "ASSIGN_OP": "`=`, `+=` or `-=`", "HOOK": "`entry`, `exit` or `tick`", "TRUE": "`true`",
     "FALSE": "`false`", "BEHAVIOR": "`behavior`", "FRAGMENT": "`fragment`", "INITIAL": "`initial`",
@@ -157,33 +158,87 @@ def _syntax_diagnostic(err: UnexpectedInput, path: str, text: str) -> Diagnostic
 
 _UNIT_AHEAD = re.compile(r"(cm/s|mm/s|m/s|deg/s|rad/s|mm|cm|ms|m|s|ticks|tick|deg|rad)(?![A-Za-z_0-9])")
 _SIMPLIFY = "simplify it, or compute part of it in an action: on tick { part = ... }"
-_TOP_LEVEL = ("state", "transition", "param", "var", "message", "include")
+_TOP_LEVEL = ("state", "transition", "param", "var", "message", "include", "action", "every", "stop")
 _LANGUAGE_CHARACTERS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_{}()[]:;,.@|=<>!+-*/#\"%")
 _FOREIGN = {
     "&": "write `and` (and `or`, `not`)",
     "!": "write `not` for negation; `!=` compares",
     "'": 'strings are written in double quotes, "like this"; colours and other names need no quotes',
 }
-_BRACKETS = re.compile(r'"(?:[^"\\\n]|\\.)*"|#[^\n]*|[()]')
+# The pre-scan's tokens: strings and comments (skipped), numbers (with their unit), words,
+# brackets and the operators; enough to follow what nests, far less than the parser's work.
+_SCAN = re.compile(r'"(?:[^"\\\n]|\\.)*"|#[^\n]*|(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?[A-Za-z/%]*'
+                   r'|[A-Za-z_][A-Za-z_0-9]*|[+\-]=|[=!<>]=|->|[()\[\]{},=]|[^\sA-Za-z_0-9]')
+_STATEMENT_WORDS = frozenset({"when", "led", "move", "on", "state", "transition", "param", "var", "message",
+                              "include", "action", "every", "stop", "do", "priority", "path", "behavior",
+                              "fragment"})
+_EXPRESSION_WORDS = frozenset({"then", "else", "and", "or", "not", "in", "if", "let"})
+_OPENS = {"(": "parentheses", "[": "brackets", "{": "blocks"}
+_CLOSES = {")": "(", "]": "[", "}": "{"}
+_WHAT = {"then": "`if` expressions", "else": "`else if` chains", "let": "`let`s", "not": "`not`s"}
+
+
+def _ends_value(token: str) -> bool:
+    """Whether ``token`` can end a value (so that a word after it starts a new statement)."""
+    first = token[0]
+    return (first.isdigit() or first == "." or first == '"' or token in (")", "]")
+            or ((first.isalpha() or first == "_") and token not in _EXPRESSION_WORDS
+                and token not in _STATEMENT_WORDS))
 
 
 def _too_many_brackets(text: str, path: str) -> Diagnostic | None:
-    """Parentheses nested past MAX_DEPTH, found before parsing: a 100,000-deep ``((((1))))`` would
-    otherwise take the parser seconds (parentheses leave no node in the tree to count)."""
-    if text.count("(") <= MAX_DEPTH:
+    """Nesting past MAX_DEPTH, found before parsing: a 100,000-deep ``((((1))))``, ``if c { if c {
+    ...``, ``if a then if b then ...`` or ``let a = 1 in let b = ...`` would otherwise take the
+    parser seconds. Brackets and braces count one level each, and so do an ``if`` expression's
+    ``then``, each ``else if`` of a chain, an expression's ``let`` and ``not``, until the statement,
+    argument or bracket they stand in ends: an upper bound of the syntax tree's depth for these
+    constructs (long chains of binary operators are measured on the tree, after parsing)."""
+    if sum(text.count(w) for w in ("(", "[", "{", "then", "else", "let", "not")) <= MAX_DEPTH:
         return None
-    depth = 0
-    for match in _BRACKETS.finditer(text):
-        bracket = match.group()
-        if bracket == "(":
-            depth += 1
-            if depth > MAX_DEPTH:
-                line = text.count("\n", 0, match.start()) + 1
-                column = match.start() - text.rfind("\n", 0, match.start())
-                return Diagnostic("E104", f"parentheses nested more than {MAX_DEPTH} levels deep",
-                                  _span_at(path, line, column), _SIMPLIFY)
-        elif bracket == ")":
-            depth = max(depth - 1, 0)
+    stack: list[str] = []  # open brackets, and "x" for each expression opened in the current one
+    previous = "{"
+
+    def close_expressions(keep_lets: bool = False) -> None:
+        while stack and (stack[-1] == "x" or (stack[-1] == "let" and not keep_lets)):
+            stack.pop()
+
+    for match in _SCAN.finditer(text):
+        token = match.group()
+        if token[0] == "#":
+            continue
+        if token[0] == '"':
+            previous = token
+            continue
+        opened = None
+        statement = token in _STATEMENT_WORDS or (
+            (token[0].isalpha() or token[0] == "_") and token not in ("then", "else", "and", "or", "in")
+            and (previous in ("{", "}") or _ends_value(previous)))
+        if token in _OPENS:
+            stack.append(token)
+            opened = _OPENS[token]
+        elif token in _CLOSES:
+            close_expressions()
+            if stack:
+                stack.pop()
+        elif statement:
+            close_expressions()  # a statement ends what the one before opened
+        elif token in ("=", "+=", "-=", ","):
+            close_expressions(keep_lets=True)  # an assignment, a binding or an argument begins
+        if token == "then" and text[match.end():match.end() + 40].lstrip()[:1] != "{":
+            stack.append("x")
+            opened = _WHAT[token]
+        elif token == "else" and previous == "}" and re.match(r"\s*if\b", text[match.end():match.end() + 40]):
+            stack.append("x")
+            opened = _WHAT[token]
+        elif token in ("let", "not") and not statement:
+            stack.append("let" if token == "let" else "x")
+            opened = _WHAT[token]
+        if opened and len(stack) > MAX_DEPTH:
+            line = text.count("\n", 0, match.start()) + 1
+            column = match.start() - text.rfind("\n", 0, match.start())
+            return Diagnostic("E104", f"{opened} nested more than {MAX_DEPTH} levels deep",
+                              _span_at(path, line, column, len(token)), _SIMPLIFY)
+        previous = token
     return None
 
 
@@ -216,6 +271,16 @@ def parse(text: str, path: str) -> tuple[s.Module | None, list[Diagnostic]]:
     if deep:
         return None, [deep]
     return _Build(path).transform(tree), []
+
+
+INT_CAP = 10**12  # integers as written are read up to this (a layout offset, a priority): beyond it,
+# they are this (the checker reports them out of range), never Python's int of thousands of digits
+
+
+def _int(token: Token) -> int:
+    text = token.value.lstrip("+-")
+    value = int(text) if len(text) <= 12 else INT_CAP
+    return -value if token.value.startswith("-") else value
 
 
 def _unquote(token: Token) -> str:
@@ -271,21 +336,21 @@ class _Build(Transformer_NonRecursive):
                          self._tok(type_tok) if type_tok else None, value, doc, self._span(meta), self._tok(name))
 
     def message(self, meta, c):
-        return s.MessageDecl(str(c[0]), int(c[1]), tuple(c[2:]), self._span(meta), self._tok(c[1]))
+        return s.MessageDecl(str(c[0]), _int(c[1]), tuple(c[2:]), self._span(meta), self._tok(c[1]))
 
     def field(self, meta, c):
         name, (encoding, members), rest = c[0], c[1], list(c[2:])
         unit = ""
         if rest and rest[0].type == "UNIT_NAME":
             unit = rest.pop(0).value[2:].strip()
-        offset = int(rest.pop(0))
+        offset = _int(rest.pop(0))
         bit, bit_span = rest.pop(0) if rest and isinstance(rest[0], tuple) else (None, None)
         doc = _unquote(rest[0]) if rest else ""
         return s.FieldDecl(str(name), encoding, members, unit, offset, bit, doc, self._span(meta),
                            self._tok(name), bit_span)
 
     def bit(self, meta, c):
-        return int(c[0]), self._tok(c[0])
+        return _int(c[0]), self._tok(c[0])
 
     def enc_u8(self, meta, c):
         return ("u8", ())
@@ -337,14 +402,61 @@ class _Build(Transformer_NonRecursive):
         label, rest = c[0], list(c[1:])
         doc = _unquote(rest.pop(0)) if isinstance(rest[0], Token) and rest[0].type == "STRING" else ""
         sources, target = rest.pop(0), rest.pop(0)
-        guard, actions = None, ()
+        guard, actions, priority, priority_span = None, (), None, None
         for item in rest:
             if isinstance(item, tuple) and item and item[0] == "guard":
                 guard = item[1]
+            elif isinstance(item, tuple) and item and item[0] == "priority":
+                priority, priority_span = item[1], item[2]
             else:
                 actions = item[1]
         return s.TransitionDecl(str(label), doc, sources, str(target), self._tok(target), guard,
-                                actions, self._span(meta), self._tok(label))
+                                actions, self._span(meta), self._tok(label), priority, priority_span)
+
+    def priority(self, meta, c):
+        return ("priority", _int(c[0]), self._tok(c[0]))
+
+    def definition(self, meta, c):
+        name, rest = c[0], list(c[1:])
+        formals = rest.pop(0) if rest and isinstance(rest[0], list) else None
+        value = rest.pop(0)
+        doc = _unquote(rest[0]) if rest else ""
+        return s.Definition(str(name), None if formals is None else tuple(formals), value, doc,
+                            self._span(meta), self._tok(name))
+
+    def formals(self, meta, c):
+        return [(str(t), self._tok(t)) for t in c if t is not None]
+
+    def action_block(self, meta, c):
+        name, rest = c[0], list(c[1:])
+        formals = rest.pop(0) if rest and isinstance(rest[0], list) else None
+        doc = _unquote(rest.pop(0)) if rest and isinstance(rest[0], Token) else ""
+        return s.ActionBlock(str(name), None if formals is None else tuple(formals), doc, rest[0],
+                             self._span(meta), self._tok(name))
+
+    def every_tick(self, meta, c):
+        return s.EveryTick(str(c[0]), self._tok(c[0]), c[1], self._span(meta))
+
+    def stop_when(self, meta, c):
+        return s.Stop(c[0], self._span(meta))
+
+    def stop_never(self, meta, c):
+        return s.Stop(None, self._span(meta))
+
+    def let_action(self, meta, c):
+        return s.LetAction(str(c[0]), self._tok(c[0]), c[1], self._span(meta))
+
+    def do_action(self, meta, c):
+        args = None
+        if len(c) > 1:
+            args = tuple(c[1]) if c[1] is not None else ()
+        return s.Do(str(c[0]), self._tok(c[0]), args, self._span(meta))
+
+    def let_(self, meta, c):
+        return s.Let(tuple(c[:-1]), c[-1], self._span(meta))
+
+    def binding(self, meta, c):
+        return s.Binding(str(c[0]), self._tok(c[0]), c[1])
 
     def sources(self, meta, c):
         return tuple((str(t), self._tok(t)) for t in c)

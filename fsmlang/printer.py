@@ -6,7 +6,7 @@ from fsmlang import model as m
 from fsmlang import types as t
 
 _PRECEDENCE = {"or": 1, "and": 2, "==": 4, "!=": 4, "<": 4, "<=": 4, ">": 4, ">=": 4, "|": 5,
-               "+": 6, "-": 6, "*": 7, "/": 7}
+               "+": 6, "-": 6, "*": 7, "/": 7, "%": 7}
 
 
 def expr_text(e: m.Expr, parent: int = 0) -> str:
@@ -23,14 +23,14 @@ def expr_text(e: m.Expr, parent: int = 0) -> str:
     if isinstance(e, m.Call):
         if not e.args:
             return e.name
-        from fsmlang.catalogue import PRIMITIVES
+        from fsmlang.catalogue import PRIMITIVES, written_positionally
 
         spec = PRIMITIVES[e.name]
         parts = []
-        for arg in spec.args:
+        for i, arg in enumerate(spec.args):
             if arg.name in e.args:
                 text = expr_text(e.args[arg.name])
-                parts.append(f"{arg.name}: {text}" if arg.optional else text)
+                parts.append(text if written_positionally(spec, i) else f"{arg.name}: {text}")
         return f"{e.name}({', '.join(parts)})"
     if isinstance(e, m.Unary):
         inner = expr_text(e.operand, 8)
@@ -41,6 +41,9 @@ def expr_text(e: m.Expr, parent: int = 0) -> str:
         return f"({text})" if p < parent else text
     if isinstance(e, m.Cond):
         text = f"if {expr_text(e.condition)} then {expr_text(e.then)} else {expr_text(e.otherwise)}"
+        return f"({text})" if parent else text
+    if isinstance(e, m.Let):
+        text = f"let {e.name} = {expr_text(e.value)} in {expr_text(e.body)}"
         return f"({text})" if parent else text
     raise TypeError(type(e))
 

@@ -82,7 +82,22 @@ class Conditional:
     span: Span
 
 
-Expr = Number | Boolean | Name | Call | Unary | Binary | Conditional
+@dataclass(frozen=True, slots=True)
+class Binding:
+    name: str
+    name_span: Span
+    value: Expr
+
+
+@dataclass(frozen=True, slots=True)
+class Let:
+    """``let a = X, b = Y in BODY``: names for values computed once, in BODY."""
+    bindings: tuple[Binding, ...]
+    body: Expr
+    span: Span
+
+
+Expr = Number | Boolean | Name | Call | Unary | Binary | Conditional | Let
 
 
 # ---- actions ----------------------------------------------------------------------------------
@@ -105,7 +120,25 @@ class If:
     span: Span
 
 
-Action = Assign | If
+@dataclass(frozen=True, slots=True)
+class LetAction:
+    """``let NAME = EXPR`` in a block: a name for a value, for the rest of the block."""
+    name: str
+    name_span: Span
+    value: Expr
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Do:
+    """``do NAME`` or ``do NAME(args)``: the actions of an ``action`` block, run here."""
+    name: str
+    name_span: Span
+    args: tuple[Argument, ...] | None  # None: written without parentheses
+    span: Span
+
+
+Action = Assign | If | LetAction | Do
 
 
 # ---- declarations -----------------------------------------------------------------------------
@@ -199,9 +232,50 @@ class TransitionDecl:
     actions: tuple[Action, ...]
     span: Span
     label_span: Span
+    priority: int | None = None  # `priority N`: tried before lower priorities (default 0)
+    priority_span: Span | None = None
 
 
-Declaration = Include | ParamDecl | VarDecl | MessageDecl | StateDecl | TransitionDecl
+@dataclass(frozen=True, slots=True)
+class Definition:
+    """``let NAME = EXPR`` or ``let NAME(a, b) = EXPR`` at the top level: a named formula."""
+    name: str
+    formals: tuple[tuple[str, Span], ...] | None  # None: written without parentheses
+    value: Expr
+    doc: str
+    span: Span
+    name_span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class ActionBlock:
+    """``action NAME(a, b) "doc" { ... }``: actions that ``do NAME(...)`` runs where it stands."""
+    name: str
+    formals: tuple[tuple[str, Span], ...] | None
+    doc: str
+    actions: tuple[Action, ...]
+    span: Span
+    name_span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class EveryTick:
+    """``every tick { ... }``: actions every robot runs every tick, whatever its state."""
+    hook: str  # as written: "tick" (anything else is an error)
+    hook_span: Span
+    actions: tuple[Action, ...]
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Stop:
+    """``stop when COND`` (the run ends once COND holds for every robot) or ``stop never``."""
+    condition: Expr | None  # None: `stop never`
+    span: Span
+
+
+Declaration = (Include | ParamDecl | VarDecl | MessageDecl | StateDecl | TransitionDecl | Definition
+               | ActionBlock | EveryTick | Stop)
 
 
 @dataclass(frozen=True, slots=True)

@@ -24,6 +24,8 @@ class Type:
 
     @property
     def name(self) -> str:
+        if self.kind == "vector":  # a motion: a direction (no unit), or a velocity (× a speed)
+            return VECTOR_NAMES.get(self.dim) or f"vector of {quantity(self.dim).name}"
         if self.kind != "quantity":
             return self.kind
         named = DIM_NAMES.get(self.dim)
@@ -48,10 +50,11 @@ class Type:
         return self == other
 
     def times(self, other: Type) -> Type:
-        return quantity(tuple(a + b for a, b in zip(self.dim, other.dim)))
+        kind = "vector" if "vector" in (self.kind, other.kind) else "quantity"
+        return Type(kind, tuple(a + b for a, b in zip(self.dim, other.dim)))
 
     def over(self, other: Type) -> Type:
-        return quantity(tuple(a - b for a, b in zip(self.dim, other.dim)))
+        return Type(self.kind, tuple(a - b for a, b in zip(self.dim, other.dim)))
 
 
 def quantity(dim) -> Type:
@@ -69,8 +72,11 @@ AREA = quantity((2, 0, 0))
 BOOL = Type("bool")
 COLOUR = Type("colour")
 TARGET = Type("target")
-VECTOR = Type("vector")
+VECTOR = Type("vector")  # a motion's direction, whose length is the fraction of max_speed
+VELOCITY = Type("vector", SPEED.dim)  # a motion times a speed: its length is the wheel speed
 ERROR = Type("error")
+
+VECTOR_NAMES = {VECTOR.dim: "vector", VELOCITY.dim: "velocity"}
 
 DIM_NAMES = {
     NUMBER.dim: "number",
@@ -101,6 +107,8 @@ TYPE_NAMES: dict[str, Type] = {
 def type_named(name: str) -> Type:
     """The type a StateGraph names (``Expr.type``): a declarable type, or any quantity by its
     dimension's name (``area``); a plain number otherwise."""
+    if name in ("vector", "velocity"):
+        return VECTOR if name == "vector" else VELOCITY
     return TYPE_NAMES.get(name) or next((quantity(d) for d, n in DIM_NAMES.items() if n == name), NUMBER)
 
 
@@ -133,8 +141,15 @@ DISPLAY_UNIT: dict[tuple[int, int, int], tuple[str, float]] = {
 }
 
 
+SI_UNIT: dict[tuple[int, int, int], str] = {
+    LENGTH.dim: "m", DURATION.dim: "s", SPEED.dim: "m/s", ANGLE.dim: "rad", ANGULAR_SPEED.dim: "rad/s",
+}
+
+
 def format_quantity(value: float, type_: Type) -> str:
     unit, factor = DISPLAY_UNIT.get(type_.dim, ("", 1.0))
     shown = value / factor
+    if math.isinf(shown) and math.isfinite(value):  # too large for the display unit: SI
+        unit, shown = SI_UNIT.get(type_.dim, ""), value
     text = f"{shown:.6g}"
     return f"{text}{unit}"

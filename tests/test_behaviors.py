@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -173,3 +174,36 @@ def test_both_controllers_share_the_fragment(ta, subgoal):
     for name in ["ReturnToNest", "Subgoal", "Optimisation1", "Optimisation2", "Recovery", "Resting"]:
         assert ta.state(name).model_dump() == subgoal.state(name).model_dump(), name
     assert ta.state("Exploring").motion == subgoal.state("Exploring").motion
+
+
+PAPER_FILES = [ROOT / "behaviors" / p for p in
+               ("subgoal.fsm", "subgoal_task_allocation.fsm", "common/path_formation.fsm")]
+
+
+def _code_lines(path: Path) -> list[tuple[int, str]]:
+    """A file's lines of code, comments and blank lines left out, spaces squeezed; a line that
+    only closes or opens a block does not count."""
+    out = []
+    for number, line in enumerate(path.read_text().splitlines(), 1):
+        code = re.sub(r'("(?:[^"\\]|\\.)*")|#.*', lambda m: m.group(1) or "", line)  # a comment, not a "#"
+        code = " ".join(code.split())
+        if code and code not in ("}", "{", "} else {"):
+            out.append((number, code))
+    return out
+
+
+def test_the_paper_controllers_repeat_no_block_of_three_lines():
+    """Shared code is named once (`let`, `action`, the fragment), not pasted: no three lines of
+    code in a row appear twice in the paper's files."""
+    seen: dict[tuple[str, ...], tuple[str, int]] = {}
+    repeats = []
+    for path in PAPER_FILES:
+        lines = _code_lines(path)
+        for k in range(len(lines) - 2):
+            block = tuple(code for _, code in lines[k:k + 3])
+            where = (str(path.relative_to(ROOT)), lines[k][0])
+            if block in seen:
+                repeats.append((seen[block], where, block))
+            else:
+                seen[block] = where
+    assert not repeats, repeats

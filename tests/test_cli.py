@@ -261,9 +261,11 @@ def test_mermaid_has_every_edge(capsys):
     assert out.startswith("stateDiagram-v2\n")
     lines = set(out.splitlines())
     assert f"    [*] --> {graph.initial_state.name}" in lines
-    for tr in graph.transitions:
-        for src in tr.sources:
-            assert f"    {src} --> {tr.target} : {tr.label}" in lines
+    from fsmlang.export import edge_label, edges
+
+    for tr, src, number in edges(graph):
+        assert f"    {src} --> {tr.target} : {edge_label(tr, number)}" in lines
+    assert "    Exploring --> Resting : 1. a" in lines and "    Exploring --> ReturnToNest : 4. b" in lines
     for st in graph.states:
         assert f"    class {st.name} led_{st.name}" in lines
 
@@ -274,7 +276,7 @@ def test_mermaid_with_guards_and_to_a_file(capsys, tmp_path):
     assert code == 0 and out == "" and str(out_file) in err
     text = out_file.read_text()
     assert text.startswith("stateDiagram-v2")
-    assert "Exploring --> ReturnToNest : b: time_in_state > explore_budget" in text
+    assert "Exploring --> ReturnToNest : 4. b when time_in_state > explore_budget" in text
 
 
 def test_graph_dot_to_stdout_and_file(capsys, tmp_path):

@@ -93,8 +93,6 @@ def test_the_shipped_behaviours_format_with_their_includes(tmp_path, monkeypatch
         assert _comparable(load(name)) == before and before[0] is not None
 
 
-@pytest.mark.xfail(reason="behaviors/ is not formatted yet (being rewritten); run `fsmlang fmt behaviors`",
-                   strict=False)
 def test_the_shipped_behaviours_are_canonical():
     """What `fsmlang fmt --check behaviors` checks."""
     changed = [str(p.relative_to(ROOT)) for p in BEHAVIORS if _formatted(p) != p.read_text(encoding="utf-8")]

@@ -176,6 +176,10 @@ def test_dot_golden_files_show_what_they_are_for():
     relay = load(str(DOT / "relay.fsm")).graph
     multi = [tr for tr in relay.transitions if len(tr.sources) > 1]
     assert multi
-    for tr in multi:
-        for src in tr.sources:
-            assert f'"{src}" -> "{tr.target}" [label="{tr.label}"' in texts["relay"]
+    from fsmlang.export import edge_label, edges
+
+    for tr, src, number in edges(relay):
+        if tr in multi:
+            assert f'"{src}" -> "{tr.target}" [label="{edge_label(tr, number)}"' in texts["relay"]
+    # each edge says when it is tried from its source: 1. for the first, 2. for the next
+    assert '[label="1. ' in texts["relay"] and '[label="2. ' in texts["relay"]

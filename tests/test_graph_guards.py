@@ -63,7 +63,7 @@ def test_dot_edge_labels_are_wrapped(graph):
     for label in labels:
         for line in label.split("\\n")[1:]:
             assert len(line) <= GUARD_WIDTH + 2 or " " not in line, line
-    e = next(label for label in labels if label.startswith("e\\n"))
+    e = next(label for label in labels if label.split(". ", 1)[-1].startswith("e\\n"))
     assert e.endswith("…") and e.count("\\n") == GUARD_LINES
     # the whole guard is in the tooltip of a cut one
     assert "chance(join_chance)" in text

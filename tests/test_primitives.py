@@ -29,8 +29,12 @@ def ctx_for(percepts, tick=0, seed=1, **kw):
 
 def call(name, ctx, **args):
     out = IMPLEMENTATIONS[name](ctx, **args)
-    kind = PRIMITIVES[name].kind
-    assert out.shape == ((ctx.n,) if kind == "query" else (ctx.n, 2)), name
+    prim = PRIMITIVES[name]
+    if prim.kind == "sender":  # one value per received message
+        assert out.shape == (len(ctx.percepts.msg_receiver),), name
+    else:
+        vector = prim.kind == "motion" or prim.result == "vector"
+        assert out.shape == ((ctx.n, 2) if vector else (ctx.n,)), name
     return out
 
 
@@ -57,8 +61,8 @@ def test_every_primitive_runs_on_empty_percepts():
     p = Percepts.build(3)
     ctx = ctx_for(p)
     values = {"target": bit(RED), "a": 1.0, "b": 2.0, "x": 1.5, "p": 0.5, "low": 0.0, "high": 1.0,
-              "where": np.zeros(0, bool), "field": np.zeros(0), "distance": 0.5,
-              "spread": 0.1, "within": 0.5, "side": 1.0, "y": 0.5}
+              "where": np.zeros(0, bool), "of": np.zeros(0), "distance": 0.5, "n": 2.0,
+              "spread": 0.1, "within": 0.5, "side": 1.0, "y": 0.5, "v": np.ones((3, 2))}
     for name, prim in PRIMITIVES.items():
         args = {a.name: values[a.name] for a in prim.args}
         if name == "align":
@@ -279,10 +283,10 @@ def test_received_queries():
     assert list(call("received.any", ctx, where=field0 > 5)) == [True, True, False]
     assert list(call("received.count", ctx, where=np.ones(3, bool))) == [2, 1, 0]
     assert list(call("received.count", ctx, where=field0 < 8)) == [2, 0, 0]
-    assert list(call("received.value", ctx, field=field0)) == [3.0, 9.0, 0.0]  # nearest sender
-    assert list(call("received.value", ctx, field=field0, where=flag2)) == [7.0, 9.0, 0.0]
-    assert list(call("received.max", ctx, field=field0)) == [7.0, 9.0, 0.0]
-    assert list(call("received.max", ctx, field=field0, where=field0 < 5)) == [3.0, 0.0, 0.0]
+    assert list(call("received.value", ctx, of=field0)) == [3.0, 9.0, 0.0]  # nearest sender
+    assert list(call("received.value", ctx, of=field0, where=flag2)) == [7.0, 9.0, 0.0]
+    assert list(call("received.max", ctx, of=field0)) == [7.0, 9.0, 0.0]
+    assert list(call("received.max", ctx, of=field0, where=field0 < 5)) == [3.0, 0.0, 0.0]
     assert list(call("received.distance", ctx, where=flag2)) == [2.0, 1.0, np.inf]
     assert list(call("received.distance", ctx, where=np.ones(3, bool))) == [1.0, 1.0, np.inf]
 

@@ -12,7 +12,9 @@ import math
 import re
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, given, settings
+from hypothesis import assume as hypothesis_assume
 from hypothesis import strategies as st
 
 from fsmlang import catalogue, palette
@@ -232,3 +234,222 @@ def test_any_number_literal(value, unit):
         literal = literal.replace("e", "e+")
     check_invariants(f"behavior n\nparam p = {literal}{unit}\nstate A initial {{\n  led red\n}}\n"
                      f"transition go: A -> A when p == p\n")
+
+
+# ---- controllers generated from the grammar and the catalogue, simulated ---------------------
+#
+# A generator that writes whole controllers, type-directed: every expression is drawn for the
+# type it must have, from literals, declared names, operators, `if`, `let`, definitions and the
+# catalogue's primitives (their signatures say what each argument needs and what they give).
+# Most of them check clean; every one that does must run 50 ticks without an internal error.
+
+QUANTITIES = {"number": ["0", "1", "2.5", "0.1", "id", "swarm_size", "pn"],
+              "length": ["30cm", "1m", "0m", "pl"], "duration": ["2s", "1tick", "0s", "pt"],
+              "angle": ["45deg", "-90deg", "pa"], "speed": ["5cm/s", "ps"]}
+VARS = {"number": "vn", "length": "vl", "duration": "vt", "angle": "va", "bool": "vb", "target": "vg"}
+FIELDS = {"number": "fn", "length": "fl", "duration": "ft", "angle": "fa", "bool": "fb"}
+GEN_PRELUDE = """behavior generated "a controller drawn by the property test"
+param pn = 0.5
+param pl = 40cm
+param pt = 3s
+param pa = 30deg
+param ps = 8cm/s
+message Data[10] {
+  fn: u8 @ 0
+  fl: u16 in cm @ 1
+  ft: u16 in ticks @ 3
+  fa: u16 in deg @ 5
+  fb: flag @ 7 bit 0
+  fe: enum(low, high) @ 8
+}
+"""
+_QUERY_RESULTS = {"duration", "number", "length", "angle", "bool"}
+
+
+def _primitives_for(type_: str, message: bool):
+    """Catalogue primitives that can give a value of ``type_`` (and the type their quantity
+    arguments take)."""
+    out = []
+    for prim in catalogue.PRIMITIVES.values():
+        if prim.kind == "sender" and not message:
+            continue
+        if prim.kind == "motion" or prim.result == "vector":
+            if type_ == "vector":
+                out.append((prim, "number"))
+            continue
+        if prim.result == type_:
+            out.append((prim, "number"))
+        elif prim.result in ("quantity", "per_message") and type_ in QUANTITIES:
+            out.append((prim, type_))
+    return out
+
+
+@st.composite
+def typed(draw, type_: str, depth: int = 0, message: bool = False, variables: bool = True):
+    """An expression of ``type_`` (number, length, duration, angle, speed, bool, target, vector);
+    ``variables`` False: no variable in it (an initial value)."""
+    leaf = depth >= 3 or draw(st.integers(0, 2)) == 0
+    if type_ == "target":
+        return " | ".join(draw(st.lists(st.sampled_from(["red", "blue", "green", "goal", "nest"]),
+                                        min_size=1, max_size=3)))
+    if type_ == "colour":
+        if leaf:
+            return draw(st.sampled_from(["red", "blue", "green", "yellow", "black"]))
+        return f"(if {draw(typed('bool', depth + 1, message, variables))} then red else blue)"
+    if leaf:
+        if type_ == "bool":
+            return draw(st.sampled_from(["true", "false", "fb", "on_nest"] + ["vb"] * variables))
+        if type_ == "vector":
+            return draw(st.sampled_from(["diffuse", "forward", "hold", "toward_light", "away_from_light"]))
+        pool = list(QUANTITIES[type_])
+        if type_ in VARS and variables:
+            pool.append(VARS[type_])
+        if type_ in FIELDS:
+            pool.append(FIELDS[type_])
+        if message and type_ == "length":
+            pool.append("sender.range")
+        if message and type_ == "angle":
+            pool.append("sender.bearing")
+        return draw(st.sampled_from(pool))
+    kind = draw(st.sampled_from(["call", "call", "op", "if", "let"]))
+    if kind == "if":
+        return (f"(if {draw(typed('bool', depth + 1, message, variables))} then {draw(typed(type_, depth + 1, message, variables))}"
+                f" else {draw(typed(type_, depth + 1, message, variables))})")
+    if kind == "let":
+        return f"(let w{depth} = {draw(typed(type_, depth + 1, message, variables))} in w{depth})"
+    if kind == "op":
+        if type_ == "bool":
+            q = draw(st.sampled_from(sorted(QUANTITIES)))
+            op = draw(st.sampled_from(["<", "<=", ">", ">=", "==", "!="]))
+            if draw(st.booleans()):
+                return f"({draw(typed(q, depth + 1, message, variables))} {op} {draw(typed(q, depth + 1, message, variables))})"
+            join = draw(st.sampled_from(["and", "or"]))
+            return f"(not {draw(typed('bool', depth + 1, message, variables))} {join} {draw(typed('bool', depth + 1, message, variables))})"
+        if type_ == "vector":
+            return (f"({draw(typed('vector', depth + 1, False, variables))} + "
+                    f"{draw(typed('number', depth + 1, False, variables))} * {draw(typed('vector', depth + 1, False, variables))})")
+        op = draw(st.sampled_from(["+", "-", "%", "*", "/"]))
+        if op in "*/":
+            return f"({draw(typed(type_, depth + 1, message, variables))} {op} {draw(typed('number', depth + 1, message, variables))})"
+        return f"({draw(typed(type_, depth + 1, message, variables))} {op} {draw(typed(type_, depth + 1, message, variables))})"
+    choices = _primitives_for(type_, message)
+    if not choices:
+        return draw(typed(type_, 3, message, variables))
+    prim, quantity = draw(st.sampled_from(choices))
+    args = []
+    for i, arg in enumerate(prim.args):
+        if arg.optional and draw(st.booleans()):
+            continue
+        if arg.type == "pred":
+            value = draw(typed("bool", depth + 1, True, variables))
+        elif arg.type == "per_message":
+            value = draw(typed(quantity if quantity in QUANTITIES else "number", depth + 1, True, variables))
+        elif arg.type == "quantity":
+            value = draw(typed(quantity, depth + 1, False, variables))
+        elif arg.type == "motion":
+            value = draw(typed("vector", depth + 1, False, variables))
+        else:
+            value = draw(typed(arg.type if arg.type in QUANTITIES or arg.type in ("bool", "target") else "number",
+                               depth + 1, False, variables))
+        args.append(value if catalogue.written_positionally(prim, i) and len(args) == i
+                    else f"{arg.name}: {value}")
+    if prim.name in ("sqrt", "pow", "atan2") and quantity != "number":
+        return draw(typed(type_, 3, message, variables))
+    return f"{prim.name}({', '.join(args)})" if args or prim.arity[0] else prim.name
+
+
+@st.composite
+def actions(draw, depth: int = 0):
+    out = []
+    for _ in range(draw(st.integers(1, 3))):
+        kind = draw(st.sampled_from(["assign", "assign", "field", "if", "let", "do"]))
+        if kind == "do" and depth:
+            kind = "assign"  # `nudge` itself is drawn at depth 1: it must not run itself
+        if kind == "if" and depth < 2:
+            out.append(f"if {draw(typed('bool', 1))} {{ {'; '.join(draw(actions(depth + 1)))} }}"
+                       f" else {{ {'; '.join(draw(actions(depth + 1)))} }}")
+        elif kind == "field":  # within the field's range, mostly (a constant that does not fit is E502)
+            type_ = draw(st.sampled_from(sorted(FIELDS)))
+            value = draw(typed(type_, 1))
+            value = {"number": f"round(abs({value}))", "angle": f"({value}) % 360deg",
+                     "bool": value}.get(type_, f"abs({value})")
+            out.append(f"{FIELDS[type_]} = {value}")
+        elif kind == "let":
+            out.append(f"let k{depth}_{len(out)} = {draw(typed('number', 1))}")
+        elif kind == "do":
+            out.append("do nudge")
+        else:
+            type_ = draw(st.sampled_from(sorted(VARS)))
+            op = draw(st.sampled_from(["=", "+="])) if type_ in QUANTITIES else "="
+            out.append(f"{VARS[type_]} {op} {draw(typed(type_, 1))}")
+    return out
+
+
+@st.composite
+def controllers(draw):
+    lines = [GEN_PRELUDE]
+    for type_, name in VARS.items():
+        default = {"bool": "false", "target": "red"}.get(type_) or QUANTITIES[type_][1]
+        initial = draw(typed(type_, 2, variables=False)) if type_ != "target" and draw(st.booleans()) else default
+        lines.append(f"var {name}: {type_} = {initial}")
+    lines.append(f"let crowd = {draw(typed('number', 1))}")
+    lines.append(f"action nudge {{ vn = vn + crowd; {'; '.join(draw(actions(1)))} }}")
+    if draw(st.booleans()):
+        lines.append(f"every tick {{ {'; '.join(draw(actions()))} }}")
+    lines.append(draw(st.sampled_from(["", "stop never", f"stop when {draw(typed('bool', 1))}"])))
+    states = ["A", "B", "C"][: draw(st.integers(1, 3))]
+    for i, name in enumerate(states):
+        motion = draw(typed("vector"))
+        if draw(st.booleans()):
+            motion = f"({motion}) * {draw(st.sampled_from(['ps', '5cm/s']))}"
+        hooks = " ".join(f"on {h} {{ {'; '.join(draw(actions()))} }}" for h in ("entry", "tick", "exit")
+                         if draw(st.booleans()))
+        lines.append(f"state {name}{' initial' if i == 0 else ''} {{ led {draw(typed('colour'))}"
+                     f"  move {motion}  {hooks} }}")
+    for i, name in enumerate(states):
+        target = draw(st.sampled_from(states))
+        lines.append(f"transition t{i}: {name} -> {target} when {draw(typed('bool'))}"
+                     f" then {{ {'; '.join(draw(actions()))} }}")
+        lines.append(f"transition r{i}: {name} -> {states[0]} when time_in_state > 2s")
+    # every name is used, so that only errors, not warnings, can keep one from checking clean
+    lines.append(f"transition use: {states[0]} -> {states[0]} priority -1 when received.any(fn > 0 and fl > 0m "
+                 "and ft > 0s and fa > 0deg and fb and fe == high) and vb and camera.sees(vg) and "
+                 "vl > 0m and vt > 0s and va > 0deg and pn > 0 and pl > 0m and pt > 0s and pa > 0deg "
+                 "and ps > 0cm/s then { fe = high }")
+    return "\n".join(lines) + "\n"
+
+
+def _simulate_generated(text: str):
+    from runtime.sim.simulate import trial
+
+    compiled = load("generated.fsm", text)
+    hypothesis_assume(compiled.ok)
+    arena = _arena()
+    trial(compiled.graph, arena, robots=4, seed=1, max_ticks=50)
+
+
+def _arena():
+    global _ARENA
+    if _ARENA is None:
+        from runtime.sim.arena import load_arena
+
+        _ARENA = load_arena(str(ROOT / "tests" / "controllers" / "scattered.toml"))
+    return _ARENA
+
+
+_ARENA = None
+GENERATED = dict(deadline=None, derandomize=True,
+                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+
+
+@settings(max_examples=6, **GENERATED)
+@given(controllers())
+def test_generated_controllers_that_check_clean_simulate(text):
+    _simulate_generated(text)
+
+
+@pytest.mark.slow
+@settings(max_examples=300, **GENERATED)
+@given(controllers())
+def test_many_generated_controllers_that_check_clean_simulate(text):
+    _simulate_generated(text)

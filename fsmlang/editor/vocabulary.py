@@ -19,7 +19,8 @@ from fsmlang.parser import _parser
 _CATEGORY = {
     "and": "operator", "or": "operator", "not": "operator",
     "true": "constant", "false": "constant",
-    "initial": "marker", "terminal": "marker", "path": "marker", "idle": "marker",
+    "initial": "marker", "terminal": "marker", "path": "marker", "idle": "marker", "priority": "marker",
+    "let": "declaration", "do": "control", "never": "constant",
     "u8": "encoding", "u16": "encoding", "flag": "encoding", "enum": "encoding", "bit": "encoding",
 }
 

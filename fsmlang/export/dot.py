@@ -20,6 +20,7 @@ import subprocess
 from html import escape as _html
 
 from fsmlang import model as m
+from fsmlang.export import edge_label, edges
 from fsmlang.palette import hex_colour, is_dark, rgb
 from fsmlang.printer import expr_text, led_colours
 
@@ -146,8 +147,8 @@ def to_dot(graph: m.StateGraph, guards: bool = False) -> str:
         lines.append(f"  {_quote(st.name)} [{attr_text}];")
     for st in initial:
         lines.append(f"  __start -> {_quote(st.name)};")
-    for tr in graph.transitions:
-        label = _escape(tr.label)
+    for tr, src, number in edges(graph):
+        label = _escape(edge_label(tr, number))
         tooltip = tr.doc or tr.label
         if guards and tr.guard is not None:
             guard = expr_text(tr.guard)
@@ -155,8 +156,7 @@ def to_dot(graph: m.StateGraph, guards: bool = False) -> str:
             label += "".join("\\n" + _escape(line) for line in shown)
             if shown[-1].endswith("…"):
                 tooltip += "\n" + guard
-        for src in tr.sources:
-            lines.append(f"  {_quote(src)} -> {_quote(tr.target)} [label=\"{label}\", tooltip={_quote(tooltip)}];")
+        lines.append(f"  {_quote(src)} -> {_quote(tr.target)} [label=\"{label}\", tooltip={_quote(tooltip)}];")
     lines.append("}")
     return "\n".join(lines) + "\n"
 

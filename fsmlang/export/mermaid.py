@@ -12,6 +12,7 @@ from __future__ import annotations
 import re
 
 from fsmlang import model as m
+from fsmlang.export import edge_label, edges
 from fsmlang.export.dot import wrap_guard
 from fsmlang.palette import hex_colour, is_dark
 from fsmlang.printer import expr_text, led_colours
@@ -39,12 +40,11 @@ def to_mermaid(graph: m.StateGraph, guards: bool = False) -> str:
     for st in graph.states:
         if st.initial:
             lines.append(f"    [*] --> {st.name}")
-    for tr in graph.transitions:
-        label = tr.label
+    for tr, src, number in edges(graph):
+        label = edge_label(tr, number)
         if guards and tr.guard is not None:
-            label += ": " + _guard(tr.guard)
-        for src in tr.sources:
-            lines.append(f"    {src} --> {tr.target} : {label}")
+            label += " when " + _guard(tr.guard)
+        lines.append(f"    {src} --> {tr.target} : {label}")
     for st in graph.states:
         if st.terminal:
             lines.append(f"    {st.name} --> [*]")

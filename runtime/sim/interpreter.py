@@ -8,13 +8,22 @@ several guards costs one evaluation per tick (cached by call site when its argum
 change within the tick).
 
 Semantics of one control step, for every robot (ARGoS's ControlStep):
-1. the transitions leaving its state are tried in declared order; the first whose guard holds
+0. (the first step only) the variables whose initial values are not constants are computed, in
+   declaration order, and the robots enter the initial state (its ``on entry``);
+1. the ``every tick`` actions run, whatever its state;
+2. the transitions leaving its state are tried in the graph's order; the first whose guard holds
    fires: the source's ``on exit`` actions, the transition's actions, then the state changes
    (``time_in_state`` restarts) and the target's ``on entry`` actions run;
-2. the ``on tick`` actions of the state it is now in run;
-3. its LED and motion are those of that state; motion goes through the wheel-turning mechanism;
-4. message fields are encoded into the bytes it broadcasts (values saturate to the field's range).
+3. the ``on tick`` actions of the state it is now in run;
+4. its LED and motion are those of that state; motion goes through the wheel-turning mechanism
+   (a plain motion's length is the fraction of ``max_speed``, a velocity's the speed itself);
+5. message fields are encoded into the bytes it broadcasts (values saturate to the field's range).
 A robot that has failed does nothing: LED off, wheels still, nothing sent.
+
+Locals (``let``) live in ``Run.locals``: one array over robots per binding (its slot), written
+where the binding is evaluated and read by the expressions in its scope, also per received
+message (the receiver's value). A binding inside a message predicate holds a value per message
+row instead (``Run.message_locals``), read only by the predicate it is in.
 """
 
 from __future__ import annotations
@@ -25,6 +34,7 @@ import numpy as np
 
 from fsmlang import catalogue, palette
 from fsmlang import model as m
+from fsmlang.overrides import resolve_params
 from runtime.sim import kernels, primitives
 from runtime.sim.steering import wheel_speeds
 
@@ -34,6 +44,14 @@ def _target_mask(names) -> int:
     for name in names:
         mask |= 1 << palette.TARGET_INDEX[name]
     return mask
+
+
+def _is_vector(type_name: str) -> bool:
+    return type_name in ("vector", "velocity") or type_name.startswith("vector ")
+
+
+def _local_key(slot: int) -> str:
+    return f"\0local{slot}"
 
 
 def _dtype(type_name: str):
@@ -53,9 +71,13 @@ STATE = "\0state"  # the version key that state changes bump
 
 def _reads(e) -> set[str]:
     """What an expression reads that may change during the tick: variables and message fields
-    by name, and ``STATE`` for time in state."""
+    by name, locals by slot (``_local_key``), and ``STATE`` for time in state."""
     if isinstance(e, m.Ref):
+        if e.scope == "local":
+            return {_local_key(e.slot)}
         return {e.name} if e.scope in ("var", "field") else set()
+    if isinstance(e, m.Let):
+        return _reads(e.value) | _reads(e.body)
     if isinstance(e, m.Call):
         inner = set().union(*(_reads(a) for a in e.args.values())) if e.args else set()
         return inner | ({STATE} if e.name in _LIVE else set())
@@ -86,8 +108,9 @@ class Program:
 
     def __init__(self, graph: m.StateGraph, params: dict[str, float | bool] | None = None):
         self.graph = graph
-        self.params = {p.name: p.default for p in graph.params}
-        self.params.update(params or {})
+        # every parameter's value: the overrides, and those computed from them (fsmlang.overrides)
+        self.params = resolve_params(graph, params or {})
+        self._message_slots: set[int] = set()  # locals bound inside a message predicate
         self.state_names = [s.name for s in graph.states]
         self.state_index = {name: i for i, name in enumerate(self.state_names)}
         self.path_states = np.array([s.path for s in graph.states], dtype=bool)
@@ -101,7 +124,15 @@ class Program:
         self._var_types = {v.name: v.type for v in graph.variables}
         self.steering = {name: float(self.params.get(name, spec[1]))
                          for name, spec in catalogue.ROBOT_PARAMETERS.items()}
+        # States whose motion is a plain direction (its length is the fraction of max_speed); the
+        # others' are velocities (their length is the speed, as ARGoS reads a heading vector).
+        self.fraction_states = np.array([s.motion is not None and s.motion.type == "vector"
+                                         for s in graph.states], dtype=bool)
         self.states = [self._compile_state(i, s) for i, s in enumerate(graph.states)]
+        self.every_tick = self._actions(graph.every_tick)
+        self.stop_when = None
+        if graph.stop is not None and graph.stop.when is not None:
+            self.stop_when = self._expr(graph.stop.when)
         for t_index, tr in enumerate(graph.transitions):
             guard = None if tr.guard is None else self._expr(tr.guard)
             actions = self._actions(tr.actions)
@@ -144,6 +175,13 @@ class Program:
             return lambda run, sel: value
         if isinstance(e, m.Ref):
             name = e.name
+            if e.scope == "local":
+                slot = e.slot
+                if slot in self._message_slots:  # bound in this predicate: one value per message row
+                    return lambda run, sel: run.message_locals[slot]
+                if message:
+                    return lambda run, sel: run.locals[slot][run.percepts.msg_receiver[sel]]
+                return lambda run, sel: run.locals[slot][sel]
             if e.scope == "param":
                 return lambda run, sel: run.params[name]
             if e.scope == "received":
@@ -160,10 +198,12 @@ class Program:
             return lambda run, sel: op(inner(run, sel))
         if isinstance(e, m.Binary):
             return self._binary(e, message)
+        if isinstance(e, m.Let):
+            return self._let(e, message)
         if isinstance(e, m.Cond):
             branch = self._target if e.type == "target" else self._expr
             c, a, b = self._expr(e.condition, message), branch(e.then, message), branch(e.otherwise, message)
-            vector = e.type == "vector"
+            vector = _is_vector(e.type)
 
             def choose(run, sel):
                 cv = np.asarray(c(run, sel))
@@ -172,17 +212,40 @@ class Program:
             return choose
         raise TypeError(type(e))
 
+    def _let(self, e: m.Let, message: bool):
+        slot, key = e.slot, _local_key(e.slot)
+        compile_value = self._target if e.value.type == "target" else self._expr
+        value = compile_value(e.value, message)
+        if message:
+            self._message_slots.add(slot)
+            body = self._expr(e.body, message)
+
+            def bind_rows(run, sel):
+                run.message_locals[slot] = value(run, sel)
+                return body(run, sel)
+
+            return bind_rows
+        body = self._expr(e.body, message)
+        type_name = e.value.type
+
+        def bind(run, sel):
+            run.store_local(slot, type_name, sel, value(run, sel))
+            run.versions[key] = run.versions.get(key, 0) + 1
+            return body(run, sel)
+
+        return bind
+
     def _binary(self, e: m.Binary, message: bool):
         operand = self._target if e.op == "|" else self._expr
         left, right = operand(e.left, message), operand(e.right, message)
         ops = {
-            "+": np.add, "-": np.subtract, "*": np.multiply, "/": _divide,
+            "+": np.add, "-": np.subtract, "*": np.multiply, "/": _divide, "%": _modulo,
             "==": np.equal, "!=": np.not_equal, "<": np.less, "<=": np.less_equal,
             ">": np.greater, ">=": np.greater_equal, "and": np.logical_and, "or": np.logical_or,
             "|": np.bitwise_or,
         }
         op = ops[e.op]
-        if e.type == "vector" and e.op in ("*", "/"):
+        if _is_vector(e.type) and e.op in ("*", "/"):
             base = op
 
             def op(a, b):  # a scalar weight per robot multiplies its (x, y)
@@ -192,7 +255,8 @@ class Program:
                     a = a[:, None]
                 if b.ndim == 1:
                     b = b[:, None]
-                return base(a, b)
+                with np.errstate(invalid="ignore", over="ignore"):  # 0 * inf: NaN, which stands still
+                    return base(a, b)
 
         if e.op in ("and", "or"):
             # The right side is skipped where the left side decides every robot: it could not
@@ -215,17 +279,22 @@ class Program:
         spec = catalogue.PRIMITIVES[e.name]
         impl = primitives.IMPLEMENTATIONS[e.name]
         arg_fns = {}
+        if spec.kind == "sender":  # inside a predicate: the sender of each message row
+            column = {"sender.range": "msg_range", "sender.bearing": "msg_bearing"}[e.name]
+            return lambda run, sel: getattr(run.percepts, column)[sel]
         for arg in spec.args:
             if arg.name not in e.args:
                 continue
-            if arg.type in ("pred", "field"):
+            if arg.type in ("pred", "per_message"):
                 arg_fns[arg.name] = self._expr(e.args[arg.name], message=True)
             elif arg.type == "target":
                 arg_fns[arg.name] = self._target(e.args[arg.name])
             else:
                 arg_fns[arg.name] = self._expr(e.args[arg.name])
-        reads = sorted(_reads(e))
-        pred_args = {a.name: a.type for a in spec.args if a.type in ("pred", "field")}
+        # a local bound inside the predicate itself does not make it depend on the robot
+        inner = {_local_key(slot) for slot in self._message_slots}
+        reads = sorted(_reads(e) - inner)
+        pred_args = {a.name: a.type for a in spec.args if a.type in ("pred", "per_message")}
         # A predicate over messages that reads robot state is evaluated on the deciding robots'
         # messages only; everything else is computed once per tick for the whole swarm and kept
         # until an action changes what it reads (the versions of those names).
@@ -283,6 +352,16 @@ class Program:
         return run_all
 
     def _action(self, a):
+        if isinstance(a, m.Bind):
+            slot, key, type_name = a.slot, _local_key(a.slot), a.value.type
+            value = self._target(a.value) if type_name == "target" else self._expr(a.value)
+
+            def bind(run, idx):
+                if idx.size:
+                    run.store_local(slot, type_name, idx, value(run, idx))
+                    run.versions[key] = run.versions.get(key, 0) + 1
+
+            return bind
         if isinstance(a, m.If):
             cond = self._expr(a.condition)
             then, otherwise = self._actions(a.then), self._actions(a.otherwise)
@@ -331,6 +410,27 @@ def _divide(a, b):
         return np.divide(a, b)
 
 
+def _modulo(a, b):
+    """Floored, as Python's ``%`` (the result has the divisor's sign); NaN for a zero divisor."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.mod(a, b)
+
+
+def _static(e) -> bool:
+    """Whether ``e`` is known before the run starts: constants and parameters only."""
+    if isinstance(e, m.Const):
+        return True
+    if isinstance(e, m.Ref):
+        return e.scope == "param"
+    if isinstance(e, m.Unary):
+        return _static(e.operand)
+    if isinstance(e, m.Binary):
+        return _static(e.left) and _static(e.right)
+    if isinstance(e, m.Cond):
+        return _static(e.condition) and _static(e.then) and _static(e.otherwise)
+    return False
+
+
 class Run:
     """The per-robot state of one program over one swarm, advanced one control step at a time."""
 
@@ -346,6 +446,8 @@ class Run:
         self.tick = 0
         self.cache: dict = {}
         self.versions: dict[str, int] = {}  # bumped when an action writes a name (see _call)
+        self.locals: dict[int, np.ndarray] = {}  # `let` bindings by slot, over robots
+        self.message_locals: dict[int, object] = {}  # bindings inside a predicate, per message row
         self.percepts = None
         self._received: dict = {}
         self.vars = {}
@@ -355,10 +457,39 @@ class Run:
         self.mechanism = np.zeros(n, dtype=np.int8)
         self.transition_counts = np.zeros(len(program.labels), dtype=np.int64)
         self.fired = np.full(n, -1, dtype=np.int16)  # transition fired this tick, -1 none
+        # Initial values: constants now; the others (sensors, random draws, other variables) at
+        # the first control step, in declaration order.
+        self._initial = []
         for v in program.graph.variables:
             compile_ = program._target if v.type == "target" else program._expr
-            init = compile_(v.initial)(self, self.everyone)
-            self.vars[v.name] = np.full(n, init, dtype=_dtype(v.type))
+            fn = compile_(v.initial)
+            if _static(v.initial):
+                self.vars[v.name] = np.full(n, fn(self, self.everyone), dtype=_dtype(v.type))
+            else:
+                self.vars[v.name] = np.zeros(n, dtype=_dtype(v.type))
+                self._initial.append((v.name, fn))
+
+    def store_local(self, slot: int, type_name: str, idx, value) -> None:
+        """Write a `let` binding's value for the robots ``idx``."""
+        store = self.locals.get(slot)
+        if store is None:
+            shape = (self.n, 2) if _is_vector(type_name) else (self.n,)
+            store = self.locals[slot] = np.zeros(shape, dtype=np.float64 if _is_vector(type_name)
+                                                 else _dtype(type_name))
+        store[idx] = value
+
+    def finished(self, alive: np.ndarray, settled: bool = False) -> bool:
+        """Whether the run ends after this tick's control step: the behaviour's `stop` rule
+        (``stop when COND``: COND holds for every alive robot; ``stop never``: not before the tick
+        cap), or by default once the path has ``settled`` or every alive robot is terminal."""
+        program = self.program
+        stop = program.graph.stop
+        if stop is None:
+            return settled or bool(alive.any() and program.terminal_states[self.state[alive]].all())
+        if program.stop_when is None:
+            return False
+        idx = np.flatnonzero(alive)
+        return bool(idx.size) and bool(_holds(program.stop_when(self, idx), idx).all())
 
     def message_rows(self, robots: np.ndarray) -> np.ndarray:
         """Rows of this tick's messages received by ``robots`` (in CSR order)."""
@@ -395,8 +526,9 @@ class Run:
             values = self.fields[name]
             if f.encoding == "flag":
                 counts = values.astype(np.int64) != 0
-            else:
-                counts = np.clip(np.rint(np.asarray(values, dtype=np.float64) / f.scale), 0, f.max_count)
+            else:  # saturated to the field's counts; an undefined value (NaN) sends 0
+                counts = np.clip(np.rint(np.nan_to_num(np.asarray(values, dtype=np.float64) / f.scale,
+                                                       nan=0.0)), 0, f.max_count)
             counts = counts.astype(np.int64)
             if f.encoding == "u16":
                 self._payload[:, f.offset] = counts >> 8
@@ -419,10 +551,16 @@ class Run:
         self.ctx.ticks_in_state = (self.tick - self.entered_tick).astype(np.float64)
         program = self.program
         self.fired[:] = -1
-        if self.tick == 0:  # robots enter the initial state: its `on entry` runs once
+        self.message_locals.clear()
+        if self.tick == 0:  # initial values, then robots enter the initial state (`on entry` once)
+            for name, fn in self._initial:
+                self.vars[name][:] = fn(self, self.everyone)
+                self.versions[name] = self.versions.get(name, 0) + 1
             first = program.states[int(self.state[0])] if self.n else None
             if first is not None and first.on_entry is not None:
                 first.on_entry(self, np.flatnonzero(alive))
+        if program.every_tick is not None:
+            program.every_tick(self, np.flatnonzero(alive))
         groups = self._groups(alive)
         moved = self.versions.get(STATE, 0)
         for cs, idx in zip(program.states, groups, strict=True):
@@ -452,8 +590,9 @@ class Run:
             if cs.motion is not None:
                 vectors[idx] = cs.motion(self, idx)
         st = program.steering
+        fraction = program.fraction_states[self.state] if program.fraction_states.any() else None
         wheels = wheel_speeds(vectors, self.mechanism, st["hard_turn_angle"], st["soft_turn_angle"],
-                              st["no_turn_angle"], st["max_speed"])
+                              st["no_turn_angle"], st["max_speed"], fraction=fraction)
         payload = self.payload()
         if not alive.all():
             wheels[~alive] = 0.0

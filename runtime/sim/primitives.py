@@ -4,16 +4,21 @@ robots at once.
 ``IMPLEMENTATIONS[name](ctx, **args)`` returns an ``(N,)`` array for a query (bool for ``bool``
 results, float64 otherwise) or ``(N, 2)`` robot-frame vectors (x ahead, y left) for a motion;
 ``move`` sums weighted motions and :func:`runtime.sim.steering.wheel_speeds` turns the sum into wheel
-speeds (a vector's length is a speed in m/s, capped at the maximum speed).
+speeds (a plain motion's length is the fraction of the maximum speed; a velocity's, a motion
+times a speed, is the speed in m/s; both capped at the maximum).
 
 Argument conventions (what the interpreter passes):
 
 * quantities and numbers: float scalars or ``(N,)`` arrays, SI units;
 * ``target``: a Python ``int`` bit mask over palette indices (bit ``i`` is
   ``palette.TARGET_INDEX`` value ``i``; colours and the goal / nest landmarks);
-* ``where`` (a ``pred``): a bool array ``(M,)`` over ``ctx.percepts``' received messages;
-* ``field``: a float array ``(M,)``, that field's decoded value in each received message;
+* ``where`` (a ``pred``): a bool array ``(M,)`` over ``ctx.percepts``' received messages, or
+  one bool for all of them (a constant predicate);
+* ``of`` (a ``per_message`` value): a float array ``(M,)``, its value in each received message
+  (a field's decoded value, ``range``, ...), or one float for all of them;
 * an optional argument left out is simply not passed (``within`` then means the sensor's range);
+* ``sender.range`` and ``sender.bearing`` (kind ``sender``) give ``(M,)`` arrays over the received messages
+  (the interpreter reads them per message row inside predicates).
 * ``chance`` / ``uniform`` / ``wander`` also take ``stream``, the call site's key (31 bits, see
   ``fsmlang.builder.Builder._site``), so two call sites draw independently (see :mod:`runtime.sim.rng`).
 
@@ -38,6 +43,7 @@ import numpy as np
 
 from fsmlang.catalogue import PRIMITIVES
 from runtime.sim import kernels, rng
+from runtime.sim.kernels.segments import seg_sum, seg_sum_vectors
 from runtime.sim.sensors import SENSOR_ANGLES, Percepts, proximity_distance
 from runtime.sim.world import WorldConfig
 
@@ -157,6 +163,11 @@ def robot_id(ctx: Context) -> np.ndarray:
     return np.asarray(ctx.robots, dtype=np.float64)
 
 
+@_impl("swarm_size")
+def swarm_size(ctx: Context) -> np.ndarray:
+    return np.full(ctx.n, float(ctx.n))
+
+
 @_impl("chance")
 def chance(ctx: Context, p, stream: int = 0) -> np.ndarray:
     return rng.uniform01(ctx.seed, stream, ctx.tick, ctx.robots) < np.asarray(p, dtype=np.float64)
@@ -182,9 +193,55 @@ def maximum(ctx: Context, a, b) -> np.ndarray:
     return _full(ctx, np.maximum(a, b))
 
 
+@_impl("clamp")
+def clamp(ctx: Context, x, low, high) -> np.ndarray:
+    return _full(ctx, np.minimum(np.maximum(x, low), high))
+
+
 @_impl("abs")
 def absolute(ctx: Context, a) -> np.ndarray:
     return _full(ctx, np.abs(a))
+
+
+def _quiet(fn, *args) -> np.ndarray:
+    """``fn(*args)`` with IEEE results (NaN, infinities) and no warnings: sqrt(-1), log(0) ..."""
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        return fn(*(np.asarray(a, dtype=np.float64) for a in args))
+
+
+@_impl("sqrt")
+def sqrt(ctx: Context, x) -> np.ndarray:
+    return _full(ctx, _quiet(np.sqrt, x))
+
+
+@_impl("pow")
+def power(ctx: Context, x, n) -> np.ndarray:
+    return _full(ctx, _quiet(np.power, x, n))
+
+
+@_impl("exp")
+def exp(ctx: Context, x) -> np.ndarray:
+    return _full(ctx, _quiet(np.exp, x))
+
+
+@_impl("log")
+def log(ctx: Context, x) -> np.ndarray:
+    return _full(ctx, _quiet(np.log, x))
+
+
+@_impl("sin")
+def sin(ctx: Context, a) -> np.ndarray:
+    return _full(ctx, _quiet(np.sin, a))
+
+
+@_impl("cos")
+def cos(ctx: Context, a) -> np.ndarray:
+    return _full(ctx, _quiet(np.cos, a))
+
+
+@_impl("atan2")
+def atan2(ctx: Context, y, x) -> np.ndarray:
+    return _full(ctx, _quiet(np.arctan2, y, x))
 
 
 @_impl("ceil")
@@ -195,6 +252,13 @@ def ceil(ctx: Context, x) -> np.ndarray:
 @_impl("floor")
 def floor(ctx: Context, x) -> np.ndarray:
     return _full(ctx, np.floor(x))
+
+
+@_impl("round")
+def round_(ctx: Context, x) -> np.ndarray:
+    """Halves away from zero (numpy's own rounds them to even), as the checker folds it."""
+    x = np.asarray(x, dtype=np.float64)
+    return _full(ctx, np.copysign(np.floor(np.abs(x) + 0.5), x))
 
 
 # --------------------------------------------------------------------------- ground, light, proximity
@@ -222,6 +286,11 @@ def position_x(ctx: Context) -> np.ndarray:
 @_impl("position.y")
 def position_y(ctx: Context) -> np.ndarray:
     return ctx.percepts.position[:, 1].copy()
+
+
+@_impl("position.heading")
+def heading(ctx: Context) -> np.ndarray:
+    return np.asarray(ctx.percepts.heading, dtype=np.float64).copy()
 
 
 @_impl("obstacle_near")
@@ -313,42 +382,88 @@ def _nearest_point(ctx: Context, target) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------- messages
 
 
-def _msg_mask(ctx: Context, where) -> np.ndarray:
-    m = len(ctx.percepts.msg_receiver)
+def _msg_mask(ctx: Context, where=None, within=None) -> np.ndarray:
+    """(M,) bool: the messages picked by ``where`` (None: all; one bool: all or none) and sent
+    from a range of at most ``within`` (one length, or one per receiving robot)."""
+    p = ctx.percepts
+    m = len(p.msg_receiver)
     if where is None:
-        return np.ones(m, dtype=bool)
-    return np.asarray(where, dtype=bool).reshape(m)
+        mask = np.ones(m, dtype=bool)
+    else:
+        mask = np.asarray(where, dtype=bool)
+        mask = np.full(m, bool(mask)) if mask.ndim == 0 else mask.reshape(m)
+    if within is not None:
+        w = np.asarray(within, dtype=np.float64)
+        if w.ndim:
+            w = w[p.msg_receiver]
+        mask = mask & (p.msg_range <= w)
+    return mask
+
+
+def _msg_values(ctx: Context, of) -> np.ndarray:
+    """(M,) float64: a per-message value (one value for all messages broadcast)."""
+    m = len(ctx.percepts.msg_receiver)
+    values = np.asarray(of, dtype=np.float64)
+    return np.full(m, float(values)) if values.ndim == 0 else np.ascontiguousarray(values.reshape(m))
+
+
+@_impl("sender.range")
+def sender_range(ctx: Context) -> np.ndarray:
+    return ctx.percepts.msg_range
+
+
+@_impl("sender.bearing")
+def sender_bearing(ctx: Context) -> np.ndarray:
+    return ctx.percepts.msg_bearing
 
 
 @_impl("received.any")
-def received_any(ctx: Context, where) -> np.ndarray:
-    return kernels.seg_count(ctx.percepts.msg_start, _msg_mask(ctx, where)) > 0
+def received_any(ctx: Context, where=None, within=None) -> np.ndarray:
+    return kernels.seg_count(ctx.percepts.msg_start, _msg_mask(ctx, where, within)) > 0
 
 
 @_impl("received.count")
-def received_count(ctx: Context, where) -> np.ndarray:
-    return kernels.seg_count(ctx.percepts.msg_start, _msg_mask(ctx, where)).astype(np.float64)
+def received_count(ctx: Context, where=None, within=None) -> np.ndarray:
+    return kernels.seg_count(ctx.percepts.msg_start, _msg_mask(ctx, where, within)).astype(np.float64)
 
 
 @_impl("received.value")
-def received_value(ctx: Context, field, where=None) -> np.ndarray:
-    k = kernels.seg_first(ctx.percepts.msg_start, _msg_mask(ctx, where))
-    values = np.asarray(field, dtype=np.float64)
+def received_value(ctx: Context, of, where=None, within=None) -> np.ndarray:
+    k = kernels.seg_first(ctx.percepts.msg_start, _msg_mask(ctx, where, within))
+    values = _msg_values(ctx, of)
     if not len(values):
         return np.zeros(ctx.n)
     return np.where(k >= 0, values[np.maximum(k, 0)], 0.0)
 
 
 @_impl("received.max")
-def received_max(ctx: Context, field, where=None) -> np.ndarray:
-    values = np.ascontiguousarray(field, dtype=np.float64)
-    return kernels.seg_max(ctx.percepts.msg_start, values, _msg_mask(ctx, where), 0.0)
+def received_max(ctx: Context, of, where=None, within=None) -> np.ndarray:
+    return kernels.seg_max(ctx.percepts.msg_start, _msg_values(ctx, of), _msg_mask(ctx, where, within), 0.0)
+
+
+@_impl("received.min")
+def received_min(ctx: Context, of, where=None, within=None) -> np.ndarray:
+    return -kernels.seg_max(ctx.percepts.msg_start, -_msg_values(ctx, of), _msg_mask(ctx, where, within), -0.0)
+
+
+@_impl("received.sum")
+def received_sum(ctx: Context, of, where=None, within=None) -> np.ndarray:
+    return seg_sum(ctx.percepts.msg_start, _msg_values(ctx, of), _msg_mask(ctx, where, within))
+
+
+@_impl("received.mean")
+def received_mean(ctx: Context, of, where=None, within=None) -> np.ndarray:
+    p = ctx.percepts
+    mask = _msg_mask(ctx, where, within)
+    total = seg_sum(p.msg_start, _msg_values(ctx, of), mask)
+    count = kernels.seg_count(p.msg_start, mask)
+    return np.where(count > 0, total / np.maximum(count, 1), 0.0)
 
 
 @_impl("received.distance")
-def received_distance(ctx: Context, where) -> np.ndarray:
+def received_distance(ctx: Context, where=None, within=None) -> np.ndarray:
     p = ctx.percepts
-    return kernels.seg_first_value(p.msg_start, _msg_mask(ctx, where), p.msg_range, np.inf)
+    return kernels.seg_first_value(p.msg_start, _msg_mask(ctx, where, within), p.msg_range, np.inf)
 
 
 # --------------------------------------------------------------------------- motions
@@ -517,24 +632,69 @@ def keep(ctx: Context, target, distance) -> np.ndarray:
     return _keep(ctx, *_nearest_point(ctx, target), distance)
 
 
-def _nearest_sender(ctx: Context, where) -> tuple[np.ndarray, np.ndarray]:
+def _nearest_sender(ctx: Context, where, within=None) -> tuple[np.ndarray, np.ndarray]:
     """(heard (N,), robot-frame position (N, 2)) of each robot's nearest sender whose message
     satisfies ``where`` (messages are ordered by range within each receiver)."""
     p = ctx.percepts
-    k = kernels.seg_first(p.msg_start, _msg_mask(ctx, where))
+    k = kernels.seg_first(p.msg_start, _msg_mask(ctx, where, within))
     if not np.count_nonzero(k >= 0):  # msg_bearing is made on first use: not for nothing
         return np.zeros(ctx.n, dtype=bool), np.zeros((ctx.n, 2))
     return _picked_points(ctx, k, p.msg_range, p.msg_bearing)
 
 
 @_impl("approach_sender")
-def approach_sender(ctx: Context, where) -> np.ndarray:
-    return _normalised(_nearest_sender(ctx, where)[1])
+def approach_sender(ctx: Context, where, within=None) -> np.ndarray:
+    return _normalised(_nearest_sender(ctx, where, within)[1])
 
 
 @_impl("keep_sender")
-def keep_sender(ctx: Context, where, distance) -> np.ndarray:
-    return _keep(ctx, *_nearest_sender(ctx, where), distance)
+def keep_sender(ctx: Context, where, distance, within=None) -> np.ndarray:
+    return _keep(ctx, *_nearest_sender(ctx, where, within), distance)
+
+
+def _sender_sums(ctx: Context, mask: np.ndarray, x: np.ndarray, y: np.ndarray):
+    """Per robot, the sums of ``x`` and ``y`` over its picked messages, and their count."""
+    p = ctx.percepts
+    sums = seg_sum_vectors(p.msg_start, np.ascontiguousarray(x), np.ascontiguousarray(y), mask)
+    return sums, kernels.seg_count(p.msg_start, mask)
+
+
+@_impl("away_from_senders")
+def away_from_senders(ctx: Context, where=None, within=None) -> np.ndarray:
+    mask = _msg_mask(ctx, where, within)
+    if not mask.any():
+        return np.zeros((ctx.n, 2))
+    b = ctx.percepts.msg_bearing
+    sums, _ = _sender_sums(ctx, mask, -np.cos(b), -np.sin(b))
+    return sums
+
+
+@_impl("toward_senders")
+def toward_senders(ctx: Context, where=None, within=None) -> np.ndarray:
+    mask = _msg_mask(ctx, where, within)
+    if not mask.any():
+        return np.zeros((ctx.n, 2))
+    p = ctx.percepts
+    b, r = p.msg_bearing, p.msg_range
+    sums, count = _sender_sums(ctx, mask, r * np.cos(b), r * np.sin(b))
+    centroid = sums / np.maximum(count, 1)[:, None]
+    return _normalised(centroid, ctx.arrival)
+
+
+@_impl("align_heading")
+def align_heading(ctx: Context, of, where=None, within=None) -> np.ndarray:
+    mask = _msg_mask(ctx, where, within)
+    if not mask.any():
+        return np.zeros((ctx.n, 2))
+    angle = _msg_values(ctx, of)
+    sums, count = _sender_sums(ctx, mask, np.cos(angle), np.sin(angle))
+    mean = sums / np.maximum(count, 1)[:, None]  # the mean direction, in the arena's frame
+    return _normalised(to_robot_frame(ctx, mean), 1e-9)
+
+
+@_impl("direction")
+def direction(ctx: Context, v) -> np.ndarray:
+    return _normalised(np.broadcast_to(np.asarray(v, dtype=np.float64), (ctx.n, 2)))
 
 
 @_impl("repel")

@@ -90,3 +90,30 @@ def seg_repel(start, mask, bearing):
                 out[i, 0] -= math.cos(bearing[p])
                 out[i, 1] -= math.sin(bearing[p])
     return out
+
+
+@numba.njit(cache=True)
+def seg_sum(start, values, mask):
+    """Per segment, the sum of ``values[p]`` where ``mask[p]`` (0 when none), in entry order."""
+    n = start.shape[0] - 1
+    out = np.zeros(n, dtype=np.float64)
+    for i in range(n):
+        total = 0.0
+        for p in range(start[i], start[i + 1]):
+            if mask[p]:
+                total += values[p]
+        out[i] = total
+    return out
+
+
+@numba.njit(cache=True)
+def seg_sum_vectors(start, x, y, mask):
+    """Per segment, the sums of ``x[p]`` and ``y[p]`` where ``mask[p]``: (N, 2)."""
+    n = start.shape[0] - 1
+    out = np.zeros((n, 2), dtype=np.float64)
+    for i in range(n):
+        for p in range(start[i], start[i + 1]):
+            if mask[p]:
+                out[i, 0] += x[p]
+                out[i, 1] += y[p]
+    return out
