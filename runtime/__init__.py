@@ -27,7 +27,7 @@ def simulate(behavior: StateGraph | str | os.PathLike, arena: Arena | str | os.P
              robots: int = 100, seed: int = 1, max_ticks: int = 30000,
              params: dict[str, Any] | None = None, world: WorldConfig | dict | None = None,
              failures: float | dict | None = None, trace: bool = False, trace_every: int = 1,
-             hold_ticks: int = 50, progress=None) -> Run:
+             hold_ticks: int = 50, progress=None, metrics=None, stop=None, record=None) -> Run:
     """Run one trial and return its :class:`~runtime.sim.simulate.Run`: ``.summary`` (the dict
     ``fsmlang simulate --json`` prints) and, with ``trace=True``, ``.trace`` (one tick in
     ``trace_every``; ``.trace.save(path)`` writes the ``.npz`` that ``fsmlang replay`` reads).
@@ -37,7 +37,12 @@ def simulate(behavior: StateGraph | str | os.PathLike, arena: Arena | str | os.P
     name, as ``--set`` takes them (``"60cm"``) or as numbers in SI units. ``world``: a
     WorldConfig or a dict of its fields. ``failures``: the fraction of robots that fail (at
     uniform ticks over the run), or ``{"fraction", "from", "until"}``. ``progress``: called
-    with each tick. Raises ``fsmlang.FsmlangError`` subclasses for bad input.
+    with each tick. ``metrics``: swarm metrics to evaluate every tick (``{"largest_cluster":
+    {"within": "30cm"}, "energy": {}}``, ``["order", "delivered:food"]``, see
+    ``runtime.sim.swarm_metrics``), in ``.summary["metrics"]`` and the trace; ``stop``: a
+    function of a ``SwarmView`` that ends the run when true; ``record``: per-robot arrays to
+    trace, name -> function of a ``SwarmView``. Raises ``fsmlang.FsmlangError`` subclasses for
+    bad input.
     """
     import fsmlang
     from fsmlang.errors import UsageError
@@ -74,7 +79,8 @@ def simulate(behavior: StateGraph | str | os.PathLike, arena: Arena | str | os.P
         f = failures if isinstance(failures, dict) else {"fraction": failures}
         schedule = failure_schedule(robots, f["fraction"], f.get("from", 0), f.get("until") or max_ticks, seed)
     return trial(graph, arena, robots, seed, max_ticks, values or None, config, schedule,
-                 trace_every if trace else None, progress, hold_ticks)
+                 trace_every if trace else None, progress, hold_ticks, measure=metrics, stop=stop,
+                 record=record)
 
 
 def __getattr__(name: str):

@@ -27,11 +27,23 @@ from runtime.view import picture as arena_cmd
 
 BAD_DIR = Path(__file__).parent / "arenas_bad"
 ARENA_FILES = sorted(ARENAS_DIR.glob("*.toml"))
+PAPER_FILES = [p for p in ARENA_FILES if p.stem in PAPER_ASTAR_M]
 
 # fixture -> (expected field substring, expected message substring)
 BAD = {
     "syntax_error": ("toml", "line 4"),
-    "missing_goal": ("goal", "missing"),
+    "items_no_region": ("items[0]", "needs a region"),
+    "items_duplicate_name": ("items[1].name", "names items[0] already"),
+    "items_in_obstacle": ("items[0].positions[1]", "lies in an obstacle"),
+    "items_region_outside": ("items[0].rect", "outside"),
+    "items_bad_delivery": ("items[0].on_delivery", "'respawn' or 'gone'"),
+    "items_infinite_radius": ("items[0].radius", "finite"),
+    "floor_no_shade": ("floor[0]", "grey"),
+    "floor_bad_colour": ("floor[0].colour", "unknown colour"),
+    "floor_grey_range": ("floor[1].grey", "less than or equal to 1"),
+    "floor_circle_outside": ("floor[0].circle", "outside"),
+    "light_without_nest": ("light[1].position", "missing"),
+    "light_table_unknown_key": ("light.positon", "unknown field"),
     "unknown_key": ("nest.rectt", "unknown field"),
     "unknown_top_key": ("robots", "unknown field"),
     "mistyped_size": ("size[0]", "valid number"),
@@ -73,11 +85,12 @@ rect = [0.5, 1.5, 1.5, 2.5]
 
 def test_arena_names_match_files():
     assert arena_names() == sorted(p.stem for p in ARENA_FILES)
-    assert set(arena_names()) == set(PAPER_ASTAR_M)
+    assert set(PAPER_ASTAR_M) <= set(arena_names())
+    assert {"foraging", "aggregation", "clustering"} <= set(arena_names())
     assert DEFAULT_ARENA in arena_names()
 
 
-@pytest.mark.parametrize("path", ARENA_FILES, ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", PAPER_FILES, ids=lambda p: p.stem)
 def test_shipped_arena_loads(path: Path):
     a = load_arena(str(path))
     assert a.name == path.stem
@@ -302,3 +315,109 @@ def test_format_reference_in_docstring_is_a_valid_arena():
     block = ra.__doc__.split("::\n\n", 1)[1].split("\nPolygons are")[0]
     a = parse_arena("\n".join(line[4:] for line in block.splitlines()), "<docstring>")
     assert a.name == "obstacle1" and len(a.obstacles) == 2
+
+
+# --------------------------------------------------------------------------- beyond the paper
+
+
+@pytest.mark.parametrize("path", ARENA_FILES, ids=lambda p: p.stem)
+def test_every_shipped_arena_loads_and_draws(path: Path):
+    a = load_arena(str(path))
+    assert a.name == path.stem and a.description
+    img = arena_cmd.arena_picture(a, with_paths=False, scale=20)
+    assert img.size == arena_cmd.image_size(a, 20)
+
+
+def test_foraging_is_argos_shifted_by_two_metres():
+    a = load_arena("foraging")
+    assert (a.width, a.height) == (4.0, 4.0) and a.goal is None
+    assert a.nest_grey == 0.5 and a.nest_contains(np.array([[0.99, 2.0], [1.01, 2.0]])).tolist() == [True, False]
+    assert [xy for xy, _ in a.lights] == [(0.0, 0.5), (0.0, 1.5), (0.0, 2.5), (0.0, 3.5)]
+    assert {i for _, i in a.lights} == {3.0} and a.light_position == (0.0, 0.5)
+    (food,) = a.items
+    assert (food.name, food.radius, food.count, food.on_delivery, food.grey, food.auto) == \
+        ("food", 0.1, 15, "respawn", 0.0, True)
+    assert food.region.rect == (1.1, 0.3, 3.7, 3.7)  # ARGoS x in [-0.9, 1.7], y in [-1.7, 1.7]
+    # ARGoS's 0.1 m walls centred on the sides leave 3.9 m of floor
+    assert a.free_space().bounds == pytest.approx((0.05, 0.05, 3.95, 3.95))
+
+
+def test_no_nest_no_goal_no_light():
+    a = parse_arena('name = "bare"\nsize = [4.0, 4.0]\n', "bare.toml")
+    assert a.nest is None and a.goal is None and a.lights == () and a.light_position is None
+    assert a.start_polygon.area == pytest.approx(16.0)  # robots anywhere on the floor
+    assert a.nest_contains(np.array([[1.0, 1.0]])).tolist() == [False]
+    assert a.nest_centroid is None
+    pts = a.sample_start(50, FOOTBOT_RADIUS, np.random.default_rng(0))
+    assert pts.shape == (50, 2)
+    # obstacles in a whole-floor start area are fine: robots are placed around them
+    b = parse_arena('name = "bare"\nsize = [4.0, 4.0]\n[[obstacle]]\nrect = [1, 1, 3, 3]\n', "b.toml")
+    inside = shapely.contains_xy(b.obstacle_union(), *b.sample_start(30, FOOTBOT_RADIUS, np.random.default_rng(0)).T)
+    assert not inside.any()
+
+
+def test_lights_table_array_and_default():
+    one = parse_arena(SMALL + "[light]\nposition = [1.0, 2.0]\nintensity = 2.0\n", "one.toml")
+    assert one.lights == (((1.0, 2.0), 2.0),) and one.light_intensity == 2.0
+    many = parse_arena(SMALL + "[[light]]\nposition = [1.0, 2.0]\n[[light]]\nintensity = 5.0\n", "m.toml")
+    assert many.lights == (((1.0, 2.0), 3.0), (many.nest_centroid, 5.0))
+    default = parse_arena(SMALL, "d.toml")
+    assert default.lights == ((default.nest_centroid, 3.0),)
+
+
+def test_arena_built_directly_keeps_one_light_fields():
+    a = Arena(name="t", width=4.0, height=4.0, nest=((0, 0), (1, 0), (1, 1), (0, 1)),
+              light_position=(0.5, 0.5), light_intensity=2.0, goal=(3.5, 3.5),
+              start=((0, 0), (1, 0), (1, 1), (0, 1)))
+    assert a.lights == (((0.5, 0.5), 2.0),)
+    b = Arena(name="t", width=4.0, height=4.0, start=((0, 0), (1, 0), (1, 1), (0, 1)),
+              lights=(((1.0, 1.0), 3.0), ((2.0, 2.0), 1.0)))
+    assert b.light_position == (1.0, 1.0) and b.light_intensity == 3.0 and b.goal is None
+
+
+def test_floor_patches_and_item_kinds():
+    a = parse_arena(SMALL + """
+[[floor]]
+circle = [4.0, 2.0, 0.5]
+colour = "blue"
+[[floor]]
+polygon = [[5, 1], [6, 1], [6, 2]]
+grey = 0.2
+[[items]]
+name = "puck"
+radius = 0.05
+count = 4
+circle = [4.0, 2.0, 0.5]
+on_delivery = "gone"
+""", "f.toml")
+    nest, disc, tri = a.floor_patches()
+    assert nest.grey == 0.5 and nest.rgb == (128, 128, 128)
+    assert disc.shape.circle == (4.0, 2.0, 0.5) and disc.rgb == (40, 80, 230)
+    assert disc.grey == pytest.approx((0.299 * 40 + 0.587 * 80 + 0.114 * 230) / 255)
+    assert tri.grey == 0.2 and len(tri.shape.vertices) == 3
+    assert disc.shape.contains(np.array([[4.49, 2.0], [4.5, 2.0]])).tolist() == [True, False]
+    (puck,) = a.items
+    assert puck.count == 4 and puck.region.circle == (4.0, 2.0, 0.5) and puck.on_delivery == "gone"
+    assert pickle.loads(pickle.dumps(a)) == a
+
+
+def test_goalless_arena_commands(tmp_path, capsys):
+    assert main(["arena", "path", "foraging"]) == 0
+    said = capsys.readouterr().out
+    assert "has no goal" in said and "no path" in said
+    assert main(["arena", "path", "foraging", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["astar"] is None
+    out = tmp_path / "f.png"
+    assert main(["arena", "show", "foraging", "-o", str(out)]) == 0
+    a = load_arena("foraging")
+    img = Image.open(out).convert("RGB")
+    # a food disk where seed 1 places it is black; the nest strip light blue
+    from runtime.sim.items import Items
+
+    fx, fy = arena_cmd.world_to_pixel(a, Items(a, 0, seed=1).position[0], 100)
+    assert img.getpixel((round(fx), round(fy))) == (0, 0, 0)
+    nx, ny = arena_cmd.world_to_pixel(a, (0.5, 1.0), 100)
+    assert img.getpixel((round(nx), round(ny))) == arena_cmd.NEST
+    assert main(["arena", "list"]) == 0
+    listing = capsys.readouterr().out
+    assert "foraging" in listing and "nest, items" in listing and "obstacle1" in listing

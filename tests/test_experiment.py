@@ -97,7 +97,7 @@ def test_plan_pairs_seeds_and_keys(tmp_path):
 
 def test_paper_spec_is_table_iii():
     spec, path = load_spec(str(REPO / "experiments" / "paper.toml"))
-    assert set(spec.arenas) == set(arena_names()) and spec.arenas == DEFAULT_ARENAS
+    assert set(spec.arenas) <= set(arena_names()) and spec.arenas == DEFAULT_ARENAS
     assert spec.robots == [60, 80, 100] and spec.trials == 5 and spec.max_ticks == 30000
     assert spec.compare.baseline.endswith("subgoal.fsm")
     assert spec.compare.treatment.endswith("subgoal_task_allocation.fsm")
@@ -320,3 +320,116 @@ def test_a_database_from_before_path_intact_gains_the_column(tmp_path):
     old.close()
     conn = connect(db)
     assert "path_intact" in {r[1] for r in conn.execute("PRAGMA table_info(trials)")}
+
+
+# --------------------------------------------------------------------------- declared metrics
+
+WALKER = """behavior walker "wanders"
+state Walking initial "diffusion" {
+  led green
+  move diffuse
+}
+transition never "not in these runs": Walking -> Walking when time_in_state > 100000s
+"""
+
+
+def metric_trial(*args, metrics=None):
+    s = fake_trial(*args[:9])
+    names = [m["name"] for m in args[9]] if len(args) > 9 else []
+    s["metrics"] = {name: (args[3] % 7 if name == "delivered" else None) for name in names}
+    return s
+
+
+def test_spec_metrics_are_columns_of_the_csv_and_the_table(tmp_path):
+    walker = tmp_path / "walker.fsm"
+    walker.write_text(WALKER)
+    extra = '[metrics]\nenergy = {}\ndelivered = {kind = "food"}\nc30 = {metric = "largest_cluster", within = "30cm"}\n'
+    plan = plan_for(write_spec(tmp_path, trials=2, behaviors=(str(walker),), extra=extra), tmp_path / "out")
+    assert plan.metric_names == ["energy", "delivered", "c30"]
+    assert plan.metrics[2] == {"name": "c30", "metric": "largest_cluster", "within": pytest.approx(0.3)}
+    plain = plan_for(write_spec(tmp_path, trials=2, behaviors=(str(walker),)), tmp_path / "o2")
+    # declaring metrics gives new keys; a spec without them keeps the keys it always had
+    assert not {t.key for t in plan.trials} & {t.key for t in plain.trials}
+    from runtime.experiments.plan import trial_key
+
+    t, b, a = plain.trials[0], plain.behavior(plain.trials[0].behavior), plain.arena(plain.trials[0].arena)
+    assert t.key == trial_key(behavior=b.id, behavior_sha256=b.sha256, arena=a.id, arena_sha256=a.sha256,
+                              robots=t.robots, trial=t.trial, seed=t.seed, max_ticks=100, hold_ticks=50,
+                              params=b.params, failures=None, world={})
+    res = run_sweep(plan, workers=1, progress=False, trial_fn=metric_trial)
+    header, *lines = (plan.out / "trials.csv").read_text().splitlines()
+    assert header.endswith(",finished,energy,delivered,c30")
+    assert all(line.endswith(f",,{r['seed'] % 7},") for line, r in zip(lines, res.rows, strict=True))
+    assert res.rows[0]["metrics"] == {"energy": None, "delivered": res.rows[0]["seed"] % 7, "c30": None}
+    assert "## Declared metrics, per cell" in res.table and "| energy | delivered | c30 |" in res.table
+    # without metrics the CSV is as it was
+    run_sweep(plain, workers=1, progress=False, trial_fn=fake_trial)
+    assert (plain.out / "trials.csv").read_text().splitlines()[0].endswith(",sweep_id,finished")
+
+
+@pytest.mark.parametrize("extra, needle", [
+    ('[metrics]\nlargest_cluster = {}\n', "metrics: largest_cluster: `largest_cluster` needs `within`"),
+    ('[metrics]\nlargest_cluster = {within = "far"}\n', "largest_cluster.within: 'far' is not a distance"),
+    ('[metrics]\nmine = {within = "1m"}\n', "no metric `mine`"),
+    ('[metrics]\nticks = {metric = "energy"}\n', "trials.csv has a column `ticks`"),
+    ('[metrics]\norder = 3\n', "metrics.order"),
+])
+def test_bad_metric_declarations_name_the_field(tmp_path, extra, needle):
+    with pytest.raises(ExperimentError) as ei:
+        plan_for(write_spec(tmp_path, extra=extra), tmp_path / "out")
+    assert needle in str(ei.value) and str(ei.value).startswith(str(tmp_path / "tiny.toml"))
+
+
+def test_a_sweep_in_an_arena_without_a_goal(tmp_path):
+    walker = tmp_path / "walker.fsm"
+    walker.write_text(WALKER)
+    extra = '[metrics]\ndelivered = {}\nenergy = {}\n'
+    plan = plan_for(write_spec(tmp_path, trials=1, arenas=("foraging",), behaviors=(str(walker),),
+                               max_ticks=30, extra=extra), tmp_path / "out")
+    assert plan.arenas[0].astar_m is None and plan.baseline is None
+    res = run_sweep(plan, workers=1, progress=False)
+    (row,) = res.rows
+    assert row["formed"] is False and row["astar_m"] is None and row["path"] == []
+    assert row["metrics"] == {"delivered": 0, "energy": -10 * 30}
+    line = (plan.out / "trials.csv").read_text().splitlines()[1]
+    assert line.endswith(",0,-300")
+    assert "| walker.fsm | foraging | 10 | 1 | 0 (0 – 0) | -300 (-300 – -300) |" in res.table.replace(
+        str(tmp_path) + "/", "")
+
+
+def test_a_database_from_before_metrics_is_migrated_keeping_its_trials(tmp_path):
+    import sqlite3
+
+    db = tmp_path / "trials.sqlite"
+    old_schema = (SCHEMA.replace("    astar_m REAL,\n    geodesic_m REAL,\n",
+                                 "    astar_m REAL NOT NULL,\n    geodesic_m REAL NOT NULL,\n")
+                  .replace(",\n    metrics_json TEXT\n);", "\n);"))
+    assert "metrics_json" not in old_schema.split("CREATE TABLE IF NOT EXISTS trials")[1]
+    old = sqlite3.connect(str(db))
+    old.executescript(old_schema)
+    old.execute("INSERT INTO sweeps (started, version, spec_json, behaviors_json) VALUES ('t', 'v', '{}', '{}')")
+    cols = ["key", "sweep_id", "behavior", "behavior_name", "behavior_sha256", "arena", "arena_name",
+            "arena_sha256", "robots", "trial", "seed", "max_ticks", "params_json", "ticks", "formed",
+            "path_json", "active_robot_seconds", "engaged_robots", "state_counts_json",
+            "transition_counts_json", "astar_m", "geodesic_m", "wall_seconds", "version", "finished"]
+    vals = ["k1", 1, "b", "b", "s", "open1", "open1", "a", 10, 0, 3, 100, "{}", 100, 0, "[]", 1.0, 0,
+            "{}", "{}", 5.0, 4.9, 0.1, "v", "t"]
+    old.execute(f"INSERT INTO trials ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})", vals)
+    old.commit()
+    old.close()
+    conn = connect(db)
+    info = {r[1]: r[3] for r in conn.execute("PRAGMA table_info(trials)")}
+    assert "metrics_json" in info and info["astar_m"] == 0 and info["geodesic_m"] == 0
+    row = dict(conn.execute("SELECT * FROM trials").fetchone())
+    assert row["key"] == "k1" and row["astar_m"] == 5.0 and row["metrics_json"] is None
+    conn.close()
+    connect(db).close()  # a second open finds nothing to do
+
+
+def test_metric_options_replace_the_specs_metrics(tmp_path):
+    path = write_spec(tmp_path, extra="[metrics]\norder = {}\n")
+    args = parse([str(path), "--metric", "energy", "--metric", "c=largest_cluster:30cm"])
+    spec, _ = load_spec(str(path), _overrides(args))
+    assert list(spec.metrics) == ["energy", "c"] and spec.metrics["c"]["within"] == pytest.approx(0.3)
+    spec, _ = load_spec(str(path), _overrides(parse([str(path)])))
+    assert list(spec.metrics) == ["order"]

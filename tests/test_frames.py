@@ -228,3 +228,67 @@ def test_write_replay_by_suffix(tmp_path):
     assert Image.open(write_replay(tr, tmp_path / "a.png", scale=30)).size == fr.FrameRenderer(tr, 30).size
     with pytest.raises(ValueError, match="gif"):
         write_replay(tr, tmp_path / "a.avi")
+
+
+# --------------------------------------------------------------------------- items and floor
+
+
+def items_trace() -> Trace:
+    """Two robots in the foraging arena for 3 records; three food items: item 0 on the floor at
+    (2, 2), item 1 carried by robot 1 (at (3, 1)), item 2 gone from record 1 on."""
+    tr = synthetic_trace(3, arena_file="")
+    tr.meta = dict(tr.meta, arena="foraging", arena_file=None, summary={"ticks": 3},
+                   items=[{"name": "food", "radius": 0.1, "grey": 0.0, "rgb": [0, 0, 0]}])
+    tr.position = tr.position[:, :2].copy()
+    tr.position[:, 0] = (0.5, 3.0)
+    tr.position[:, 1] = (3.0, 1.0)
+    for k in ("heading", "state", "led", "alive", "fired"):
+        setattr(tr, k, getattr(tr, k)[:, :2].copy())
+    tr.led[:] = C["green"]
+    tr.item_kind = np.zeros(3, np.int16)
+    tr.item_position = np.array([[[2.0, 2.0], [3.0, 1.0], [3.5, 3.5]]] * 3, np.float32)
+    tr.item_holder = np.array([[-1, 1, -1], [-1, 1, -2], [-1, 1, -2]], np.int32)
+    tr.item_delivered = np.array([[0], [1], [1]], np.int32)
+    return tr
+
+
+def test_items_and_floor_in_frames(tmp_path):
+    tr = items_trace()
+    path = tmp_path / "items.npz"
+    tr.save(path)
+    back = load_trace(path)
+    assert back.item_holder.tolist() == tr.item_holder.tolist() and back.meta["items"][0]["name"] == "food"
+    r = fr.FrameRenderer(back, scale=100)
+    a = load_arena("foraging")
+    img0, img1 = r.render(0), r.render(1)
+    at = lambda img, xy: pixel(img, world_to_pixel(a, xy, 100))  # noqa: E731
+    assert at(img0, (2.0, 2.0)) == (0, 0, 0)  # food on the floor: a black disc
+    assert at(img0, (3.5, 3.5)) == (0, 0, 0) and close(at(img1, (3.5, 3.5)), (250, 250, 250), 2)  # gone
+    assert at(img0, (3.0, 1.0)) == (0, 0, 0)  # carried: a black dot on the robot's centre
+    assert close(at(img0, (3.0 + 0.07, 1.0)), GREEN)  # the robot around it
+    assert at(img0, (0.5, 1.0)) == (170, 210, 250)  # the nest strip
+    assert at(img0, (0.0, 0.5)) == (255, 220, 0)  # a light on the west wall
+
+
+def test_floor_patches_drawn_in_their_grey():
+    from runtime.view.picture import render_arena
+
+    a = load_arena("clustering")
+    img = render_arena(a, 50)
+    assert pixel(img, world_to_pixel(a, (2.0, 2.0), 50)) == (204, 204, 204)  # grey 0.8
+    b = load_arena("aggregation")
+    img = render_arena(b, 50)
+    assert pixel(img, world_to_pixel(b, (1.2, 2.8), 50)) == (0, 0, 0)
+
+
+def test_replay_data_carries_items_metrics_and_the_floor():
+    from runtime.view.replay import replay_data
+
+    tr = items_trace()
+    tr.meta["metrics"] = ["energy"]
+    tr.metrics = np.array([[0.0], [990.0], [980.0]])
+    doc = replay_data(tr)
+    assert doc["arena"]["goal"] is None and len(doc["arena"]["lights"]) == 4
+    assert doc["items"]["count"] == 3 and doc["items"]["kinds"][0]["fill"] == "#000000"
+    assert doc["metrics"]["names"] == ["energy"]
+    assert replay_data(synthetic_trace())["items"] is None

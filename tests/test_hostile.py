@@ -164,6 +164,13 @@ def _trace(tmp_path, **change):
     ("state out of range", "`state` holds values outside"),
     ("text array", "`led` is a <U1 array"),
     ("not finite", "not finite"),
+    ("items without meta", "item arrays without meta.items"),
+    ("items half there", "items without item_holder"),
+    ("holder out of range", "`item_holder` holds values outside"),
+    ("metrics without names", "meta.metrics is not a list"),
+    ("metrics wrong shape", "`metrics` is a float64 array of shape (4, 3)"),
+    ("extra undeclared", "do not match meta.extra"),
+    ("extra wrong type", "`extra.v` is a float64 array"),
 ])
 def test_damaged_traces_are_refused(capsys, tmp_path, damage, words):
     import numpy as np
@@ -186,6 +193,28 @@ def test_damaged_traces_are_refused(capsys, tmp_path, damage, words):
         path = _trace(tmp_path, state=np.full((4, 3), 7, np.int16))
     elif damage == "text array":
         path = _trace(tmp_path, led=np.full((4, 3), "x"))
+    elif damage in ("items without meta", "items half there", "holder out of range"):
+        items = {"item_kind": np.zeros(2, np.int16), "item_position": np.zeros((4, 2, 2), np.float32),
+                 "item_holder": np.full((4, 2), -1, np.int32), "item_delivered": np.zeros((4, 1), np.int32)}
+        meta = {"states": ["A"], "labels": ["a"], "colours": ["black"], "items": [{"name": "food"}]}
+        if damage == "items without meta":
+            del meta["items"]
+        elif damage == "items half there":
+            del items["item_holder"]
+        else:
+            items["item_holder"][2, 1] = 3  # robot 3 of 3
+        path = _trace(tmp_path, meta=meta, **items)
+    elif damage == "metrics without names":
+        path = _trace(tmp_path, metrics=np.zeros((4, 2)))
+    elif damage == "metrics wrong shape":
+        path = _trace(tmp_path, metrics=np.zeros((4, 3)),
+                      meta={"states": ["A"], "labels": ["a"], "colours": ["black"], "metrics": ["m"]})
+    elif damage == "extra undeclared":
+        path = _trace(tmp_path, **{"extra.v": np.zeros((4, 3), np.float32)})
+    elif damage == "extra wrong type":
+        path = _trace(tmp_path, **{"extra.v": np.zeros((4, 3))},
+                      meta={"states": ["A"], "labels": ["a"], "colours": ["black"],
+                            "extra": [{"name": "v", "dtype": "float32"}]})
     else:
         path = _trace(tmp_path, position=np.full((4, 3, 2), np.nan, np.float32))
     for command in ("replay", "plot"):

@@ -84,7 +84,7 @@ def test_unreachable_goal_fails_on_load(tmp_path):
     assert geodesic_path(a).length <= astar_path(a).length
 
 
-@pytest.mark.parametrize("name", arena_names())
+@pytest.mark.parametrize("name", [n for n in arena_names() if n in PAPER_ASTAR_M])  # with a goal
 def test_shipped_arena_paths(name):
     a = load_arena(name)
     ast = astar_path(a)

@@ -80,3 +80,24 @@ def test_missing_matplotlib(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     with pytest.raises(MissingExtraError, match=r"pip install 'fsmlang\[plots\]'"):
         plots.plot_states(synthetic_trace(), tmp_path / "s.png")
+
+
+@needs_mpl
+def test_a_panel_per_declared_metric(tmp_path):
+    from fsmlang.cli import main
+
+    tr = synthetic_trace()
+    tr.meta["metrics"] = ["delivered", "order"]
+    tr.metrics = np.stack([np.floor(np.arange(40) / 10), np.full(40, 0.5)], axis=1)
+    tr.metrics[:3, 1] = np.nan  # undefined at first
+    fig = plots.state_figure(tr)
+    assert len(fig.axes) == 4 and fig.get_size_inches().tolist() == [10.0, 6.0 + 2 * plots.METRIC_PANEL_INCHES]
+    line = fig.axes[2].get_lines()[0]
+    assert line.get_ydata().tolist()[-1] == 3.0
+    texts = [t.get_text() for t in fig.axes[2].texts]
+    assert texts == ["delivered\nlast: 3"]
+    path = tmp_path / "m.npz"
+    tr.save(path)
+    out = tmp_path / "m.png"
+    assert main(["plot", str(path), "-o", str(out)]) == 0
+    assert Image.open(out).size == (1000, 600 + 2 * 140)

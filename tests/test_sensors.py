@@ -152,6 +152,55 @@ def test_light_function_matches_sensor_angles():
         light_readings(np.zeros((1, 2)), np.zeros(1), (1.0, 1.0), 3.0, "nope")
 
 
+def test_several_lights_add_up_then_clamp():
+    # two lights of intensity 3 straight ahead of sensor 0 at 2 m and behind it at 3 m, and a
+    # third far out of range: sensor 0 reads the first's exp(-4/3) plus nothing of the second
+    # (behind); the sensor facing the second reads only it; ARGoS adds before it clamps
+    lights = (((3.0, 2.0), 3.0), ((-2.0, 2.0), 3.0), ((7.9, 3.9), 0.5))
+    a = Arena(name="three", width=8.0, height=4.0, start=((0, 0), (1, 0), (1, 1), (0, 1)),
+              lights=lights)
+    w = world(a, [(1.0, 2.0)], [-math.pi / 24])
+    light = sense(w).light[0]
+    assert light[0] == pytest.approx(math.exp(-2.0 * 2.0 / 3.0), rel=1e-12)
+    # sensor 12 (at pi/24 + pi in the robot frame) faces the light behind, at 3 m, exactly
+    assert light[12] == pytest.approx(math.exp(-2.0 * 3.0 / 3.0), rel=1e-12)
+    each = sum(light_readings(w.position, w.heading, xy, i, "argos") for xy, i in lights)
+    assert np.allclose(light, np.clip(each, 0, 1), atol=1e-12)
+    # two bright lights on one side: each alone reads below 1 at sensor 0, together clamped at 1
+    near = (((1.6, 2.0), 3.0), ((1.7, 2.0), 3.0))
+    b = Arena(name="two", width=8.0, height=4.0, start=((0, 0), (1, 0), (1, 1), (0, 1)), lights=near)
+    v = sense(world(b, [(1.0, 2.0)], [-math.pi / 24])).light[0]
+    assert math.exp(-2 * 0.6 / 3) < 1 and v[0] == 1.0
+
+
+def test_no_light_reads_zero_and_one_light_is_the_kernel():
+    a = Arena(name="dark", width=8.0, height=4.0, start=((0, 0), (1, 0), (1, 1), (0, 1)))
+    assert np.all(sense(world(a, [(1.0, 2.0)], [0.0])).light == 0.0)
+    # one light, given as `lights` or as the old fields: the same bits as the compiled kernel
+    rng = np.random.default_rng(4)
+    pos, hd = rng.uniform((0.5, 0.5), (7.5, 3.5), (30, 2)), rng.uniform(-3, 3, 30)
+    one = Arena(name="one", width=8.0, height=4.0, start=((0, 0), (1, 0), (1, 1), (0, 1)),
+                lights=(((3.0, 2.0), 3.0),))
+    w = World(one, 30, seed=0, positions=pos, headings=hd)
+    got = sense(w).light
+    want = kernels.light_kernel(np.ascontiguousarray(w.position), np.ascontiguousarray(w.heading),
+                                3.0, 2.0, 3.0, False, SENSOR_ANGLES)
+    assert got.tobytes() == want.tobytes()
+    old = sense(World(arena(light=(3.0, 2.0)), 30, seed=0, positions=pos, headings=hd)).light
+    assert old.tobytes() == want.tobytes()
+
+
+def test_landmarks_only_where_the_arena_has_them():
+    a = Arena(name="bare", width=4.0, height=4.0, start=((0, 0), (1, 0), (1, 1), (0, 1)))
+    w = world(a, [(1.0, 1.0), (1.5, 1.0)], [0.0, 0.0])
+    p = sense(w)
+    assert sorted(p.blob_colour.tolist()) == [RED, RED]  # each sees the other, no landmark
+    nest_only = Arena(name="n", width=4.0, height=4.0, nest=((0, 0), (2, 0), (2, 2), (0, 2)),
+                      start=((0, 0), (1, 0), (1, 1), (0, 1)))
+    p = sense(world(nest_only, [(1.0, 1.5)], [0.0]))
+    assert p.blob_colour.tolist() == [palette.NEST]
+
+
 # --------------------------------------------------------------------------- camera
 
 

@@ -31,7 +31,11 @@ def arena(args) -> int:
     from runtime.sim.arena import arena_names, load_arena
 
     for name in arena_names():
-        print(f"{name:<12} {load_arena(name).description}")
+        a = load_arena(name)
+        has = [what for what, there in (("goal", a.goal is not None), ("nest", a.nest is not None),
+                                        ("items", bool(a.items)), ("floor", bool(a.floor)))
+               if there]
+        print(f"{name:<12} {a.width:g} x {a.height:g} m  {', '.join(has) or 'open':<22} {a.description}")
     return 0
 
 
@@ -59,6 +63,14 @@ def path(arena: str, as_json: bool = False, resolution: float = 0.05) -> int:
     from runtime.sim.paths import astar_path, geodesic_path
 
     a = load_arena(arena)
+    if a.goal is None:  # an answer, not an error: there is no path to plan
+        if as_json:
+            print(json.dumps({"arena": a.name, "source": a.source_path, "goal": None, "astar": None,
+                              "geodesic": None}))
+        else:
+            print(f"arena {a.name} ({a.source_path}) has no goal, so there is no path to plan "
+                  "(an arena's `goal = [x, y]` gives one)")
+        return 0
     astar, geo = astar_path(a, resolution=resolution), geodesic_path(a)
     if as_json:
         print(json.dumps({

@@ -51,6 +51,10 @@ def experiment_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--figures", action="store_true",
                         help="also draw DIR/figures/*.png (needs matplotlib: the `plots` extra)")
     parser.add_argument("--limit", type=whole(0), metavar="N", help="run at most N new trials, then export")
+    parser.add_argument("--metric", action="append", metavar="[LABEL=]NAME[:ARG]",
+                        help="a swarm metric for every trial, a column of trials.csv (repeatable; "
+                             "replaces the spec's [metrics]): e.g. energy, delivered:food, "
+                             "largest_cluster:30cm")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -61,7 +65,20 @@ def _overrides(args) -> dict[str, Any]:
         robots = [n for part in robots for n in part]
     elif isinstance(robots, str):
         robots = _robots_list(robots)
+    metrics = None
+    if get("metric"):
+        from fsmlang.errors import UsageError
+        from runtime.sim.swarm_metrics import MetricError, parse_option
+
+        metrics = {}
+        for text in get("metric"):
+            try:
+                m = parse_option(text)
+            except MetricError as err:
+                raise UsageError(str(err)) from None
+            metrics[m.name] = {"metric": m.metric, **m.args}
     return {
+        "metrics": metrics,
         "behaviors": _split(get("behaviors")) if get("behaviors") else None,
         "arenas": _split(get("arenas")) if get("arenas") else None,
         "robots": robots or None,

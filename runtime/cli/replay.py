@@ -92,7 +92,8 @@ def plot_arguments(p) -> None:
     p.add_argument("-o", "--output", default="states.png", type=output_file, help="the PNG (default states.png)")
     p.add_argument("--bins", type=whole(1, 10_000), help="time bins for the transition counts (default 50)")
     p.add_argument("--width", type=whole(100, 20_000), default=1000, help="pixels (default 1000)")
-    p.add_argument("--height", type=whole(100, 20_000), default=600, help="pixels (default 600)")
+    p.add_argument("--height", type=whole(100, 20_000), default=None,
+                   help="pixels (default 600, and 140 more per declared metric's panel)")
     p.add_argument("--dpi", type=number(10.0, 1200.0), default=100.0)
 
 
@@ -100,5 +101,15 @@ def plot(args) -> int:
     """``fsmlang plot TRACE -o OUT.png``."""
     from runtime.view.plots import plot_states
 
+    height = args.height
+    if height is None:
+        from runtime.sim.trace import load_trace
+        from runtime.view.plots import MAX_METRIC_PANELS, METRIC_PANEL_INCHES
+
+        try:
+            panels = min(MAX_METRIC_PANELS, len(load_trace(args.trace).meta.get("metrics") or []))
+        except Exception:  # noqa: BLE001 - plot_states reports a bad trace below
+            panels = 0
+        height = 600 + round(100 * METRIC_PANEL_INCHES) * panels
     return _written(plot_states, args.trace, args.output, bins=args.bins,
-                    size=(args.width / args.dpi, args.height / args.dpi), dpi=args.dpi)
+                    size=(args.width / args.dpi, height / args.dpi), dpi=args.dpi)

@@ -45,6 +45,11 @@ def simulate_arguments(p) -> None:
     p.add_argument("--fail", type=FRACTION, default=0.0, metavar="FRACTION", help="fraction of robots that fail")
     p.add_argument("--fail-from", type=whole(0), default=0, metavar="TICK")
     p.add_argument("--fail-until", type=whole(0), default=0, metavar="TICK", help="default: --max-ticks")
+    p.add_argument("--metric", action="append", metavar="[LABEL=]NAME[:ARG]",
+                   help="declare a swarm metric, evaluated every tick (repeatable): e.g. energy, "
+                        "delivered:food, largest_cluster:30cm, order, resting=in_state:Resting; "
+                        "its last value is in the summary, its series in the trace "
+                        "(docs/runtime.md#declared-metrics)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -60,6 +65,12 @@ def simulate(args) -> int:
         problem = check_replay_target(args.replay)
         if problem:
             raise UsageError(problem)
+    from runtime.sim.swarm_metrics import MetricError, as_specs
+
+    try:
+        metrics = as_specs(args.metric or [])
+    except MetricError as err:
+        raise UsageError(str(err)) from None
     graph = fsmlang.load(args.behavior)
     arena = load_arena(args.arena or DEFAULT_ARENA)
     params = parse_sets(graph, args.set)
@@ -73,9 +84,11 @@ def simulate(args) -> int:
         run = runtime.simulate(graph, arena, robots=args.robots, seed=args.seed, max_ticks=args.max_ticks,
                                params=params, world=world, failures=failures,
                                trace=bool(args.trace or args.replay), trace_every=args.trace_every,
-                               progress=advance)
+                               progress=advance, metrics=metrics or None)
     except ArenaError as err:  # the swarm does not fit the arena's start area
         raise UsageError(f"--robots {args.robots}: {err}") from None
+    except MetricError as err:  # a metric naming a state or an item kind that is not there
+        raise UsageError(f"--metric: {err}") from None
     finally:
         bar.close()
     # the summary first: an output that fails to be written after the run loses nothing else
@@ -94,16 +107,23 @@ def simulate(args) -> int:
 
 
 def summary_table(s: dict) -> str:
-    rows = [
-        ("behavior", s["behavior"]), ("arena", s["arena"]), ("robots", s["robots"]), ("seed", s["seed"]),
-        ("ticks", s["ticks"]), ("formed", "yes" if s["formed"] else "no"),
-        ("formation tick", s["formation_tick"] if s["formed"] else "-"),
-        ("path length", f"{s['path_length_m']:.3f} m" if s["formed"] else "-"),
+    rows = [("behavior", s["behavior"]), ("arena", s["arena"]), ("robots", s["robots"]), ("seed", s["seed"]),
+            ("ticks", s["ticks"])]
+    if "formed" in s:  # an arena with a goal
+        rows += [("formed", "yes" if s["formed"] else "no"),
+                 ("formation tick", s["formation_tick"] if s["formed"] else "-"),
+                 ("path length", f"{s['path_length_m']:.3f} m" if s["formed"] else "-")]
+    rows += [
         ("active robot-seconds", f"{s['active_robot_seconds']:.1f}"),
         ("engaged robots", s["engaged_robots"]),
         ("final states", ", ".join(f"{k} {v}" for k, v in s["state_counts"].items() if v)),
         ("transitions fired", ", ".join(f"{k}:{v}" for k, v in s["transition_counts"].items() if v) or "none"),
-        ("wall time", f"{s['wall_seconds']:.1f} s"),
     ]
+    for name, c in (s.get("items") or {}).items():
+        rows.append((f"items {name}", f"{c['delivered']} delivered, {c['available']} on the floor, "
+                                      f"{c['carried']} carried"))
+    for name, v in (s.get("metrics") or {}).items():
+        rows.append((f"metric {name}", "-" if v is None else v))
+    rows.append(("wall time", f"{s['wall_seconds']:.1f} s"))
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)

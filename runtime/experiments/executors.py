@@ -33,10 +33,11 @@ def _graph_cached(path: str, mtime_ns: int):
 
 def run_trial(behavior: str, arena: str, robots: int, seed: int, max_ticks: int,
               params: dict | None = None, failures: dict | None = None, world: dict | None = None,
-              hold_ticks: int = 50) -> dict:
+              hold_ticks: int = 50, metrics: list[dict] | None = None) -> dict:
     """One trial, from plain data: a behaviour file, an arena (name or file), a swarm size, a
     seed, a time cap, parameter overrides (folded to SI, as ``parse_sets`` returns them), an
-    optional failure model ``{"fraction", "from", "until"}`` and WorldConfig fields. Returns
+    optional failure model ``{"fraction", "from", "until"}``, WorldConfig fields and the
+    declared metrics (``[{"name", "metric", ...}]``, see runtime.sim.swarm_metrics). Returns
     ``Result.summary()`` with ``sources_sha256`` (the behaviour's source digest, as the worker
     saw it) and ``version`` added. Top-level and picklable, for process pools and Dask."""
     import fsmlang
@@ -48,7 +49,8 @@ def run_trial(behavior: str, arena: str, robots: int, seed: int, max_ticks: int,
     if failures:
         schedule = failure_schedule(robots, failures["fraction"], failures["from"], failures["until"], seed)
     result = simulate(graph, _arena_cached(arena), robots, seed, max_ticks, params or None,
-                      WorldConfig(**(world or {})), failures=schedule, hold_ticks=hold_ticks)
+                      WorldConfig(**(world or {})), failures=schedule, hold_ticks=hold_ticks,
+                      measure=metrics or None)
     summary = result.summary()
     summary["sources_sha256"] = _sources_digest(shas)
     summary["version"] = fsmlang.__version__

@@ -56,12 +56,18 @@ def _draw_arena(ax, arena) -> None:
 
     ax.add_patch(Rectangle((0, 0), arena.width, arena.height, facecolor="#fafafa",
                            edgecolor="#282828", linewidth=2, zorder=0))
-    ax.add_patch(Polygon(arena.nest, closed=True, facecolor="#aad2fa", edgecolor="none", zorder=1))
+    if arena.nest is not None:
+        ax.add_patch(Polygon(arena.nest, closed=True, facecolor="#aad2fa", edgecolor="none", zorder=1))
+    for patch in arena.floor:
+        ax.add_patch(Polygon(patch.shape.vertices, closed=True,
+                             facecolor=tuple(v / 255 for v in patch.rgb), edgecolor="none", zorder=1))
     for o in arena.obstacles:
         ax.add_patch(Polygon(o, closed=True, facecolor="#969696", edgecolor="#5a5a5a", zorder=2))
-    ax.add_patch(Circle(arena.light_position, 0.08, facecolor="#ffdc00", edgecolor="#c88c00", zorder=6))
-    ax.add_patch(Circle(arena.goal, 0.30, facecolor="none", edgecolor="#ffbedc", zorder=6))
-    ax.add_patch(Circle(arena.goal, 0.09, facecolor="#ff5fa0", edgecolor="none", zorder=6))
+    for xy, _ in arena.lights:
+        ax.add_patch(Circle(xy, 0.08, facecolor="#ffdc00", edgecolor="#c88c00", zorder=6))
+    if arena.goal is not None:
+        ax.add_patch(Circle(arena.goal, 0.30, facecolor="none", edgecolor="#ffbedc", zorder=6))
+        ax.add_patch(Circle(arena.goal, 0.09, facecolor="#ff5fa0", edgecolor="none", zorder=6))
     ax.set_xlim(-0.05, arena.width + 0.05)
     ax.set_ylim(-0.05, arena.height + 0.05)
     ax.set_aspect("equal")
@@ -94,7 +100,7 @@ def paths_figure(rows: list[dict], plan, path: Path, robots: int | None = None) 
         _draw_arena(ax, arena)
         _line(ax, a.geodesic_points, color="0.45", linestyle="--", linewidth=0.9, zorder=3)
         _line(ax, a.astar_points, color=ASTAR_COLOUR, linewidth=2.0, zorder=4)
-        notes = [f"A* {a.astar_m:.2f} m"]
+        notes = [f"A* {a.astar_m:.2f} m" if a.astar_m is not None else "no goal"]
         for i, b in enumerate(plan.behaviors):
             r = median_trial(by.get((b.id, a.id, n), []))
             if r is None:
@@ -119,8 +125,9 @@ def paths_figure(rows: list[dict], plan, path: Path, robots: int | None = None) 
 
 def box_figure(rows: list[dict], plan, path: Path, value: str, ylabel: str, title: str,
                reference=None) -> Path:
-    """Box plots of ``value`` over formed trials: per arena (x), per behaviour (boxes), one
-    panel per swarm size. ``reference(arena_info)`` draws a red tick per arena (e.g. A*)."""
+    """Box plots of ``value`` over formed trials (a row's key), or over every trial where it is
+    defined (a function of the row): per arena (x), per behaviour (boxes), one panel per swarm
+    size. ``reference(arena_info)`` draws a red tick per arena (e.g. A*)."""
     from matplotlib.figure import Figure
     from matplotlib.patches import Patch
 
@@ -136,7 +143,10 @@ def box_figure(rows: list[dict], plan, path: Path, value: str, ylabel: str, titl
         anything = False
         for bi, b in enumerate(plan.behaviors):
             for ai, a in enumerate(plan.arenas):
-                vals = [r[value] for r in by.get((b.id, a.id, n), []) if r["formed"] and r[value] is not None]
+                group = by.get((b.id, a.id, n), [])
+                vals = [value(r) for r in group] if callable(value) else \
+                    [r[value] for r in group if r["formed"] and r[value] is not None]
+                vals = [v for v in vals if v is not None]
                 if not vals:
                     continue
                 anything = True
@@ -154,7 +164,8 @@ def box_figure(rows: list[dict], plan, path: Path, value: str, ylabel: str, titl
                 if ref is not None:
                     ax.hlines(ref, ai - 0.45, ai + 0.45, colors=ASTAR_COLOUR, linewidth=1.2)
         if not anything:
-            ax.text(0.5, 0.5, "no formed trials", transform=ax.transAxes, ha="center", va="center",
+            ax.text(0.5, 0.5, "no trials with a value" if callable(value) else "no formed trials",
+                    transform=ax.transAxes, ha="center", va="center",
                     color="0.4")
         ax.set_xticks(range(len(plan.arenas)), [a.id for a in plan.arenas], fontsize=8)
         ax.set_xlim(-0.6, len(plan.arenas) - 0.4)
@@ -171,10 +182,16 @@ def box_figure(rows: list[dict], plan, path: Path, value: str, ylabel: str, titl
 
 
 def write_figures(rows: list[dict], plan, folder: Path) -> list[Path]:
-    """``paths.png``, ``box_formation_time.png``, ``box_path_ratio.png`` in ``folder``."""
+    """``paths.png``, ``box_formation_time.png``, ``box_path_ratio.png`` in ``folder``, and
+    ``box_metric_<name>.png`` per declared metric (its last value, every trial)."""
     require_matplotlib()
     folder.mkdir(parents=True, exist_ok=True)
-    return [
+    per_metric = [
+        box_figure(rows, plan, folder / f"box_metric_{name}.png",
+                   lambda r, name=name: (r.get("metrics") or {}).get(name), name,
+                   f"{name} at the end of each trial")
+        for name in getattr(plan, "metric_names", [])]
+    return per_metric + [
         paths_figure(rows, plan, folder / "paths.png"),
         box_figure(rows, plan, folder / "box_formation_time.png", "formation_tick",
                    "formation time (ticks)", "Formation time, formed trials"),

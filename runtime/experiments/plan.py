@@ -31,6 +31,13 @@ from runtime.experiments.spec import (
 
 SEED_SCHEME = "fsmlang-trial/1"
 
+CSV_COLUMNS = ["behavior", "behavior_name", "arena", "arena_name", "robots", "trial", "seed",
+               "max_ticks", "ticks", "formed", "formation_tick", "path_length_m", "path_intact", "astar_m",
+               "geodesic_m", "path_ratio", "active_robot_seconds", "engaged_robots", "wall_seconds",
+               "params", "failures", "state_counts", "transition_counts", "behavior_sha256",
+               "arena_sha256", "version", "key", "sweep_id", "finished"]
+"""The fixed columns of ``trials.csv`` (runtime.experiments.store); declared metrics follow."""
+
 
 def _sha256_file(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
@@ -86,8 +93,8 @@ class ArenaInfo:
     name: str
     file: str
     sha256: str
-    astar_m: float
-    geodesic_m: float
+    astar_m: float | None  # None: the arena has no goal
+    geodesic_m: float | None
     astar_points: list
     geodesic_points: list
 
@@ -115,6 +122,11 @@ class Plan:
     treatment: str | None
     failures: dict | None
     world: dict = field(default_factory=dict)
+    metrics: list[dict] = field(default_factory=list)  # declared metrics, as plain data
+
+    @property
+    def metric_names(self) -> list[str]:
+        return [m["name"] for m in self.metrics]
 
     def behavior(self, bid: str) -> BehaviorInfo:
         return next(b for b in self.behaviors if b.id == bid)
@@ -206,6 +218,8 @@ def _arena_info(aid: str, spec_path: Path | None, cache: dict, src: str) -> Aren
     sha = _sha256_file(path)
     shipped = path.resolve().parent == ARENAS_DIR.resolve()
     ref = path.stem if shipped else str(path.resolve())
+    if arena.goal is None:  # no goal, no reference paths
+        return ArenaInfo(aid, ref, arena.name, str(path), sha, None, None, [], [])
     if sha in cache:
         a = cache[sha]
         return ArenaInfo(aid, ref, arena.name, str(path), sha, a["astar_m"], a["geodesic_m"],
@@ -273,6 +287,14 @@ def make_plan(spec: Spec, spec_path: Path | None, out: str | None = None,
     for a in arenas:  # a swarm too large for an arena fails here, not in every one of its trials
         for n in sorted(set(spec.robots)):
             _check_room(a, n, src)
+    from runtime.sim.swarm_metrics import as_specs
+
+    metrics = [m.plain() for m in as_specs(spec.metrics)]
+    for m in metrics:
+        if m["name"] in CSV_COLUMNS:
+            raise ExperimentError(f"{src}: metrics.{m['name']}: trials.csv has a column `{m['name']}` "
+                                  f'already; name the metric otherwise (e.g. my_{m["name"]} = '
+                                  f'{{metric = "{m["metric"]}"}})')
     failures = None
     if spec.failures is not None and spec.failures.fraction > 0:
         f = spec.failures
@@ -292,13 +314,16 @@ def make_plan(spec: Spec, spec_path: Path | None, out: str | None = None,
             for a in arenas:
                 for b in behaviors:
                     seed = trial_seed(spec.seed, "*" if spec.pair_seeds else b.id, a.id, n, t)
+                    # the metrics join the key only when declared: keys of sweeps without
+                    # them stay what they were, so their stores resume
                     key = trial_key(behavior=b.id, behavior_sha256=b.sha256, arena=a.id,
                                     arena_sha256=a.sha256, robots=n, trial=t, seed=seed,
                                     max_ticks=spec.max_ticks, hold_ticks=spec.hold_ticks,
-                                    params=b.params, failures=failures, world=spec.world)
+                                    params=b.params, failures=failures, world=spec.world,
+                                    **({"metrics": metrics} if metrics else {}))
                     trials.append(TrialSpec(key, order[(b.id, a.id, n, t)], b.id, a.id, n, t, seed))
     return Plan(spec, str(spec_path) if spec_path else None, output_dir(spec, spec_path, out), behaviors, arenas, trials,
-                baseline, treatment, failures, dict(spec.world))
+                baseline, treatment, failures, dict(spec.world), metrics)
 
 
 def _check_room(a: ArenaInfo, robots: int, src: str) -> None:

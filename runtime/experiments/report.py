@@ -244,4 +244,27 @@ def render_tables(rows: list[dict], plan) -> str:
                              _fmt(median(st["active_all"]), 1), _fmt(st["engaged"], 1),
                              _fmt(st["ticks"], 0)])
     parts.append(markdown(head, body, "llr" + "r" * 7))
+    if getattr(plan, "metrics", None):
+        parts += ["", "## Declared metrics, per cell", "",
+                  "Each metric's value at the last tick of a trial: the median over the cell's "
+                  "trials (min – max); – where a trial's value is undefined.", ""]
+        names = plan.metric_names
+        body = []
+        for b in plan.behaviors:
+            for a in plan.arenas:
+                for n in spec.robots:
+                    group = by.get((b.id, a.id, n), [])
+                    row = [b.id, a.id, str(n), str(len(group))]
+                    for name in names:
+                        vals = [(r.get("metrics") or {}).get(name) for r in group]
+                        vals = [v for v in vals if v is not None]
+                        if not vals:
+                            row.append(DASH)
+                            continue
+                        digits = 0 if all(float(v).is_integer() for v in vals) else 3
+                        row.append(f"{_fmt(float(median(vals)), digits)} ({_fmt(float(min(vals)), digits)} "
+                                   f"{DASH} {_fmt(float(max(vals)), digits)})")
+                    body.append(row)
+        parts.append(markdown(["behavior", "arena", "robots", "trials", *names], body,
+                              "llrr" + "r" * len(names)))
     return "\n".join(parts) + "\n"

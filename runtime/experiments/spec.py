@@ -28,6 +28,12 @@ evaluation); command-line options override its keys. Spec reference::
     [compare]                              # which behaviour is Table III's "Subgoal" column and
     baseline = "behaviors/subgoal.fsm"     #   which is "Subgoal + Task allocation"; default:
     treatment = "behaviors/subgoal_task_allocation.fsm"   # the two shipped files when swept
+
+    [metrics]                              # optional swarm metrics, evaluated every tick of
+    energy = {}                            #   every trial (runtime.sim.swarm_metrics); each
+    delivered = {kind = "food"}            #   trial's last values are columns of trials.csv
+    largest_cluster = {within = "30cm"}    #   and of table.md; a name of your own takes
+    resting = {metric = "in_state", state = "Resting"}   # the built-in as `metric`
 """
 
 from __future__ import annotations
@@ -112,6 +118,7 @@ class Spec(_Model):
     params: dict[str, dict[str, ParamValue]] = Field(default_factory=dict)
     world: dict[str, Any] = Field(default_factory=dict)
     compare: CompareSpec | None = None
+    metrics: dict[str, dict[str, Any]] = Field(default_factory=dict)
     out: str | None = None
 
     @field_validator("failures")
@@ -131,6 +138,17 @@ class Spec(_Model):
         seen = [x for i, x in enumerate(v) if x in v[:i]]
         if seen:
             raise ValueError(f"listed twice: {seen[0]}")
+        return v
+
+    @field_validator("metrics")
+    @classmethod
+    def _metrics(cls, v):
+        from runtime.sim.swarm_metrics import MetricError, as_specs
+
+        try:
+            as_specs(v)
+        except MetricError as err:
+            raise ValueError(str(err).removeprefix("metrics.")) from None
         return v
 
     @field_validator("world")

@@ -9,6 +9,12 @@ behaviour source's sha256; trial rows point to it. ``--resume`` skips trials who
 already stored, so a killed sweep continues where it stopped; a spec or controller changed since
 gives new keys, and the old rows stay in the database but leave the exports. Without
 ``--resume`` a database that already holds trials is an error (nothing is overwritten).
+
+Declared metrics (a spec's ``[metrics]``) go into ``metrics_json`` (each metric's value at the
+trial's last tick) and become columns of ``trials.csv`` after the fixed ones. A trial in an
+arena without a goal has no path: ``formed`` 0, the path columns and ``astar_m`` /
+``geodesic_m`` NULL. Databases from before ``path_intact``, ``metrics_json`` or the nullable
+reference paths are brought up to date when opened (their trials keep their keys).
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ import sqlite3
 import time
 from pathlib import Path
 
-from runtime.experiments.plan import Plan, TrialSpec, _canonical
+from runtime.experiments.plan import CSV_COLUMNS, Plan, TrialSpec, _canonical
 from runtime.experiments.spec import ExperimentError
 
 DB_NAME, CSV_NAME, TABLE_NAME = "trials.sqlite", "trials.csv", "table.md"
@@ -70,11 +76,12 @@ CREATE TABLE IF NOT EXISTS trials (
     engaged_robots INTEGER NOT NULL,
     state_counts_json TEXT NOT NULL,
     transition_counts_json TEXT NOT NULL,
-    astar_m REAL NOT NULL,
-    geodesic_m REAL NOT NULL,
+    astar_m REAL,
+    geodesic_m REAL,
     wall_seconds REAL NOT NULL,
     version TEXT NOT NULL,
-    finished TEXT NOT NULL
+    finished TEXT NOT NULL,
+    metrics_json TEXT
 );
 """
 
@@ -88,7 +95,7 @@ TRIAL_COLUMNS = ["key", "sweep_id", "behavior", "behavior_name", "behavior_sha25
                  "path_json",
                  "active_robot_seconds", "engaged_robots", "state_counts_json",
                  "transition_counts_json", "astar_m", "geodesic_m", "wall_seconds", "version",
-                 "finished"]
+                 "finished", "metrics_json"]
 
 
 def connect(path: Path) -> sqlite3.Connection:
@@ -110,6 +117,10 @@ def connect(path: Path) -> sqlite3.Connection:
         if "path_intact" not in have:  # a database from before the column: its trials say NULL
             conn.execute("ALTER TABLE trials ADD COLUMN path_intact INTEGER")
             have.add("path_intact")
+        if "metrics_json" not in have:  # from before declared metrics: its trials declared none
+            conn.execute("ALTER TABLE trials ADD COLUMN metrics_json TEXT")
+            have.add("metrics_json")
+        _nullable_reference_paths(conn)
         for table, columns in (("trials", TRIAL_COLUMNS), ("sweeps", SWEEP_COLUMNS),
                                ("arenas", ARENA_COLUMNS)):
             found = {r[1] for r in conn.execute(f"PRAGMA table_info({table})")}
@@ -122,6 +133,22 @@ def connect(path: Path) -> sqlite3.Connection:
         raise ExperimentError(f"{path}: not a usable trials database ({err}); move it away or "
                               "choose another --out") from None
     return conn
+
+
+def _nullable_reference_paths(conn: sqlite3.Connection) -> None:
+    """A database from before goal-less arenas has ``astar_m`` / ``geodesic_m`` NOT NULL in
+    ``trials``: SQLite cannot drop a constraint, so the table is rebuilt as SCHEMA has it, every
+    row copied as it was, in one transaction."""
+    info = {r[1]: r[3] for r in conn.execute("PRAGMA table_info(trials)")}
+    if not (info.get("astar_m") or info.get("geodesic_m")):
+        return
+    create = SCHEMA[SCHEMA.index("CREATE TABLE IF NOT EXISTS trials"):].split(";")[0]
+    create = create.replace("CREATE TABLE IF NOT EXISTS trials", "CREATE TABLE trials_migrated", 1)
+    columns = ", ".join(c for c in TRIAL_COLUMNS if c in info)
+    conn.commit()
+    conn.executescript("BEGIN;\n" + create + ";\n"
+                       f"INSERT INTO trials_migrated ({columns}) SELECT {columns} FROM trials;\n"
+                       "DROP TABLE trials;\nALTER TABLE trials_migrated RENAME TO trials;\nCOMMIT;")
 
 
 def _reads(fn):
@@ -161,16 +188,17 @@ def store_trial(conn, sweep_id: int, plan: Plan, t: TrialSpec, summary: dict) ->
         "arena_sha256": a.sha256, "robots": t.robots, "trial": t.trial, "seed": t.seed,
         "max_ticks": plan.spec.max_ticks, "params_json": _canonical(b.params),
         "failures_json": _canonical(plan.failures) if plan.failures else None,
-        "ticks": summary["ticks"], "formed": int(bool(summary["formed"])),
-        "formation_tick": summary["formation_tick"], "path_length_m": summary["path_length_m"],
+        "ticks": summary["ticks"], "formed": int(bool(summary.get("formed"))),
+        "formation_tick": summary.get("formation_tick"), "path_length_m": summary.get("path_length_m"),
         "path_intact": None if summary.get("path_intact") is None else int(bool(summary["path_intact"])),
-        "path_json": json.dumps(summary["path"]),
+        "path_json": json.dumps(summary.get("path", [])),
         "active_robot_seconds": summary["active_robot_seconds"],
         "engaged_robots": summary["engaged_robots"],
         "state_counts_json": json.dumps(summary["state_counts"]),
         "transition_counts_json": json.dumps(summary["transition_counts"]),
         "astar_m": a.astar_m, "geodesic_m": a.geodesic_m,
         "wall_seconds": summary["wall_seconds"], "version": summary["version"], "finished": _now(),
+        "metrics_json": json.dumps(summary["metrics"]) if "metrics" in summary else None,
     }
     conn.execute(f"INSERT OR IGNORE INTO trials ({', '.join(TRIAL_COLUMNS)}) VALUES "
                  f"({', '.join('?' * len(TRIAL_COLUMNS))})", [row[c] for c in TRIAL_COLUMNS])
@@ -195,7 +223,7 @@ def load_rows(conn, plan: Plan) -> list[dict]:
         d["formed"] = bool(d["formed"])
         d["path_intact"] = None if d["path_intact"] is None else bool(d["path_intact"])
         for col in ("params_json", "failures_json", "path_json", "state_counts_json",
-                    "transition_counts_json"):
+                    "transition_counts_json", "metrics_json"):
             d[col[:-5]] = json.loads(d.pop(col)) if d[col] is not None else None
         d["path_ratio"] = (round(d["path_length_m"] / d["geodesic_m"], 6)
                            if d["path_length_m"] is not None and d["geodesic_m"] else None)
@@ -207,21 +235,21 @@ def load_rows(conn, plan: Plan) -> list[dict]:
     return rows
 
 
-CSV_COLUMNS = ["behavior", "behavior_name", "arena", "arena_name", "robots", "trial", "seed",
-               "max_ticks", "ticks", "formed", "formation_tick", "path_length_m", "path_intact", "astar_m",
-               "geodesic_m", "path_ratio", "active_robot_seconds", "engaged_robots", "wall_seconds",
-               "params", "failures", "state_counts", "transition_counts", "behavior_sha256",
-               "arena_sha256", "version", "key", "sweep_id", "finished"]
 
 
-def export_csv(rows: list[dict], path: Path) -> None:
+def export_csv(rows: list[dict], path: Path, metrics: list[str] | tuple = ()) -> None:
+    """``trials.csv``: ``CSV_COLUMNS``, then one column per declared metric (its value at the
+    trial's last tick; empty where undefined)."""
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(CSV_COLUMNS)
+        w.writerow([*CSV_COLUMNS, *metrics])
         for r in rows:
             out = []
-            for c in CSV_COLUMNS:
-                v = r[c]
+            values = dict(r)
+            for name in metrics:
+                values[name] = (r.get("metrics") or {}).get(name)
+            for c in (*CSV_COLUMNS, *metrics):
+                v = values[c]
                 if isinstance(v, dict | list):
                     v = _canonical(v)
                 elif isinstance(v, bool):
@@ -239,6 +267,8 @@ def _record(conn, plan: Plan, executor: str) -> int:
                        "VALUES (?,?,?,?,?)", (_now(), fsmlang.__version__, json.dumps(plan.resolved()),
                                               json.dumps(behaviors), executor))
     for a in plan.arenas:
+        if a.astar_m is None:  # no goal: no reference paths to keep
+            continue
         conn.execute("INSERT OR IGNORE INTO arenas VALUES (?,?,?,?,?,?,?,?)",
                      (a.sha256, a.id, a.name, a.file, a.astar_m, a.geodesic_m,
                       json.dumps(a.astar_points), json.dumps(a.geodesic_points)))

@@ -51,8 +51,9 @@ class SweepResult:
 
 def _args_for(plan: Plan, t: TrialSpec) -> tuple:
     b, a = plan.behavior(t.behavior), plan.arena(t.arena)
-    return (b.path, a.ref, t.robots, t.seed, plan.spec.max_ticks, dict(b.params), plan.failures,
+    args = (b.path, a.ref, t.robots, t.seed, plan.spec.max_ticks, dict(b.params), plan.failures,
             dict(plan.world), plan.spec.hold_ticks)
+    return args + (list(plan.metrics),) if plan.metrics else args  # a trial_fn without metrics keeps working
 
 
 def run_sweep(plan: Plan, *, workers: int | None = None, executor: str | None = None,
@@ -85,7 +86,7 @@ def run_sweep(plan: Plan, *, workers: int | None = None, executor: str | None = 
         rows = load_rows(conn, plan)
     finally:
         conn.close()
-    export_csv(rows, plan.out / CSV_NAME)
+    export_csv(rows, plan.out / CSV_NAME, plan.metric_names)
     table = report.render_tables(rows, plan)
     (plan.out / TABLE_NAME).write_text(table)
     pictures = pictures_of.write_figures(rows, plan, plan.out / "figures") if figures else []
@@ -136,7 +137,7 @@ def _execute(conn, plan, pending, skipped, workers, executor, progress, log, tri
                     else:
                         store_trial(conn, sweep_id, plan, t, summary)
                         ran += 1
-                        formed += bool(summary["formed"])
+                        formed += bool(summary.get("formed"))
                     bar.update(1)
                     bar.set_postfix(formed=f"{formed}/{ran}", refresh=False)
                 # a signal whose KeyboardInterrupt was swallowed where Python cannot raise it (a

@@ -1,4 +1,4 @@
-"""Arenas: the 8 m x 4 m worlds of the paper's Fig. 3, described by small TOML files.
+"""Arenas: the worlds robots run in, described by small TOML files.
 
 Coordinates are metres, origin at the lower-left corner, x to the right, y up. The outer walls
 are implicit: they run along the four sides of the ``size`` rectangle.
@@ -8,37 +8,63 @@ Arena file reference (``arenas/<name>.toml``)::
     name = "obstacle1"                  # required, a short identifier
     description = "one box mid-arena"   # optional free text
     size = [8.0, 4.0]                   # required: width, height (m)
-    goal = [6.6, 3.2]                   # required: the goal marker (camera-visible; a robot
-                                        #   detects it within 30 cm)
+    goal = [6.6, 3.2]                   # optional: the goal marker (camera-visible; a robot
+                                        #   detects it within 30 cm); path metrics need it
     # top-level keys (name, description, size, goal) go before the first [table]
 
-    [nest]                              # required: the region the ground sensor sees
+    [nest]                              # optional: the region `on_nest` means
     rect = [0.2, 0.5, 2.2, 3.5]         #   [x_min, y_min, x_max, y_max] ...
     # polygon = [[0.2, 0.5], [2.2, 0.5], [2.2, 3.5], [0.2, 3.5]]   # ... or a polygon
+    grey = 0.5                          #   its floor, as the ground sensor reads it (default
+                                        #   0.5, ARGoS's GRAY50 nest; the floor is white, 1.0)
 
-    [light]                             # optional table
+    [light]                             # optional table: one light ...
     position = [1.2, 2.0]               #   default: the nest centroid (the light hangs above it)
     intensity = 3.0                     #   default 3.0, must be > 0
+    # [[light]] ... or several (an array of tables); readings add up over the lights. With
+    # neither, an arena with a nest has one light above the nest centroid, one without none.
 
-    [start]                             # optional: where robots are placed; default = the nest
-    rect = [0.3, 0.6, 2.1, 3.4]         #   rect or polygon, like [nest]
+    [start]                             # optional: where robots are placed; default: the nest,
+    rect = [0.3, 0.6, 2.1, 3.4]         #   or the whole floor without one; rect or polygon
 
     [[obstacle]]                        # zero or more; each one rect or polygon
     rect = [3.6, 0.8, 4.4, 4.0]
     [[obstacle]]
     polygon = [[5, 0], [6, 0], [6, 2], [5.5, 2], [5.5, 0.5], [5, 0.5]]   # an L
 
+    [[floor]]                           # zero or more floor patches, drawn in order (later on
+    circle = [2.0, 2.0, 0.5]            #   top, the nest under them all): rect, polygon or
+    grey = 0.0                          #   circle = [x, y, radius]; grey 0 (black) .. 1 (white)
+    # colour = "red"                    #   or a colour (a palette name or "#rrggbb"), read as
+                                        #   its grey level (0.299 R + 0.587 G + 0.114 B) / 255
+
+    [[items]]                           # zero or more kinds of objects on the floor: discs
+    name = "food"                       #   required, an identifier (the summary's key)
+    radius = 0.1                        #   required (m); a robot picks one up when its centre
+                                        #   is on it (closer than the radius to its centre)
+    count = 15                          #   this many, placed at random in the region ...
+    rect = [1.1, 0.3, 3.7, 3.7]         #   (rect, polygon or circle; clear of obstacles)
+    # positions = [[1, 1], [2, 3]]      #   ... or at these points (with a region, respawns
+                                        #   go there; without, back to the item's own point)
+    on_delivery = "respawn"             #   dropped in the nest: "respawn" in the region, or
+                                        #   "gone"; dropped elsewhere it lies where it fell
+    grey = 0.0                          #   the floor under an item (default 0, black, as
+                                        #   ARGoS draws its food), or colour = ...
+    auto = false                        #   true: the world picks up and drops as ARGoS's
+                                        #   foraging loop functions do (see runtime.sim.items)
+
 Polygons are lists of ``[x, y]`` vertices in either winding, open or closed (a repeated first
 vertex is dropped), at least three distinct points, and must be simple (no self-intersection).
-Numbers may be written as integers. Unknown keys are errors.
+Numbers may be written as integers, and must be finite. Unknown keys are errors.
 
-Errors are :class:`ArenaError` with the file, a dotted field path (obstacles counted from 0:
+Errors are :class:`ArenaError` with the file, a dotted field path (arrays counted from 0:
 ``obstacle[2].polygon`` is the third ``[[obstacle]]``), a message and a hint. Loading checks:
 TOML syntax (with line and column), missing/unknown/mistyped keys, polygon validity, nest/start/
-obstacles/light/goal inside the arena, the start area not overlapping an obstacle, the goal at
-least a foot-bot radius from every obstacle and wall, the start centroid in the free space of a
-foot-bot, and the goal reachable from the start centroid by a foot-bot (the free space eroded by
-``FOOTBOT_RADIUS`` connects them).
+obstacles/lights/goal/floor patches/item regions inside the arena, the start area not
+overlapping an obstacle, item positions and regions clear of obstacles, item names unique, and,
+when there is a goal: the goal at least a foot-bot radius from every obstacle and wall, the
+start centroid in the free space of a foot-bot, and the goal reachable from the start centroid
+by a foot-bot (the free space eroded by ``FOOTBOT_RADIUS`` connects them).
 
 Inflation (:meth:`Arena.free_space` with ``inflate > 0``) buffers the obstacles with round joins
 and ``QUAD_SEGS`` segments per quarter circle; the vertices lie on the true circle, so the
@@ -53,7 +79,7 @@ import math
 import re
 import tomllib
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import shapely
@@ -62,9 +88,12 @@ from pydantic import (
     ConfigDict,
     Field,
     PrivateAttr,
+    StrictBool,
     StrictFloat,
+    StrictInt,
     StrictStr,
     ValidationError,
+    field_validator,
     model_validator,
 )
 from shapely.geometry import Point, Polygon, box
@@ -81,14 +110,30 @@ QUAD_SEGS = 4
 """Segments per quarter circle when inflating obstacles."""
 
 DEFAULT_LIGHT_INTENSITY = 3.0
+NEST_GREY = 0.5
+"""The nest's floor by default: ARGoS's foraging nest is GRAY50."""
+FLOOR_GREY = 1.0
+"""The floor under no patch: white."""
+ITEM_GREY = 0.0
+"""The floor under an item by default: black, as ARGoS's foraging draws its food."""
 
 MAX_SIDE = 1000.0
 """The longest side an arena may have (m): 100,000 robots at the paper's density fit in 253 m."""
 MAX_OBSTACLES = 10_000
 MAX_VERTICES = 10_000
 """Per polygon."""
+MAX_PATCHES = 10_000
+"""Floor patches."""
+MAX_LIGHTS = 100
+"""Each light costs every robot a reading per tick."""
+MAX_ITEMS = 100_000
+"""Items of all kinds together."""
+MAX_ITEM_KINDS = 100
+CIRCLE_SEGMENTS = 64
+"""A circle's outline in pictures and in polygon operations (containment is exact)."""
 
 _AREA_EPS = 1e-9
+_NAME = r"^[A-Za-z_][A-Za-z0-9_]*$"
 
 Vertex = tuple[float, float]
 
@@ -121,6 +166,7 @@ class _Spec(BaseModel):
 # Every number of an arena file is finite (no inf, no nan): coordinates, sizes, intensities.
 Number = Annotated[StrictFloat, Field(allow_inf_nan=False)]
 XY = tuple[Number, Number]
+Grey = Annotated[StrictFloat, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
 
 
 class RegionSpec(_Spec):
@@ -135,30 +181,102 @@ class RegionSpec(_Spec):
         return self
 
 
+class NestSpec(RegionSpec):
+    grey: Grey = NEST_GREY
+
+
+def _one_shape(spec, required: bool = True) -> None:
+    given = [k for k in ("rect", "polygon", "circle") if getattr(spec, k) is not None]
+    if len(given) > 1 or (required and not given):
+        raise ValueError("give exactly one of `rect = [x_min, y_min, x_max, y_max]`, "
+                         "`polygon = [[x, y], ...]` or `circle = [x, y, radius]`")
+
+
+def _one_shade(spec) -> None:
+    if spec.grey is not None and spec.colour is not None:
+        raise ValueError("give `grey = 0..1` or `colour = \"name\"`, not both")
+
+
+class PatchSpec(_Spec):
+    """A ``[[floor]]`` patch."""
+
+    rect: tuple[Number, Number, Number, Number] | None = None
+    polygon: Annotated[list[XY], Field(min_length=3, max_length=MAX_VERTICES)] | None = None
+    circle: tuple[Number, Number, Number] | None = None
+    grey: Grey | None = None
+    colour: StrictStr | None = None
+
+    @model_validator(mode="after")
+    def _shape(self) -> PatchSpec:
+        _one_shape(self)
+        _one_shade(self)
+        if self.grey is None and self.colour is None:
+            raise ValueError("give the patch's `grey = 0..1` (0 black, 1 white) or `colour = \"name\"`")
+        return self
+
+
 class LightSpec(_Spec):
     position: XY | None = None
     intensity: Number = DEFAULT_LIGHT_INTENSITY
+
+
+class ItemSpec(_Spec):
+    """An ``[[items]]`` kind."""
+
+    name: Annotated[StrictStr, Field(pattern=_NAME, max_length=64)]
+    radius: Annotated[Number, Field(gt=0.0, le=MAX_SIDE)]
+    count: Annotated[StrictInt, Field(ge=1, le=MAX_ITEMS)] | None = None
+    positions: Annotated[list[XY], Field(min_length=1, max_length=MAX_ITEMS)] | None = None
+    rect: tuple[Number, Number, Number, Number] | None = None
+    polygon: Annotated[list[XY], Field(min_length=3, max_length=MAX_VERTICES)] | None = None
+    circle: tuple[Number, Number, Number] | None = None
+    on_delivery: Literal["respawn", "gone"] = "respawn"
+    grey: Grey | None = None
+    colour: StrictStr | None = None
+    auto: StrictBool = False
+
+    @model_validator(mode="after")
+    def _placement(self) -> ItemSpec:
+        _one_shape(self, required=False)
+        _one_shade(self)
+        region = any(getattr(self, k) is not None for k in ("rect", "polygon", "circle"))
+        if (self.count is None) == (self.positions is None):
+            raise ValueError("give `count = N` (placed at random in the region) or "
+                             "`positions = [[x, y], ...]`")
+        if self.count is not None and not region:
+            raise ValueError("`count` needs a region to place the items in: `rect`, `polygon` "
+                             "or `circle`")
+        return self
 
 
 class ArenaSpec(_Spec):
     name: Annotated[StrictStr, Field(min_length=1)]
     description: StrictStr = ""
     size: tuple[Annotated[Number, Field(gt=0, le=MAX_SIDE)], Annotated[Number, Field(gt=0, le=MAX_SIDE)]]
-    nest: RegionSpec
-    light: LightSpec = LightSpec()
-    goal: XY
+    nest: NestSpec | None = None
+    light: Annotated[list[LightSpec], Field(max_length=MAX_LIGHTS)] | None = None
+    goal: XY | None = None
     start: RegionSpec | None = None
     obstacle: Annotated[list[RegionSpec], Field(max_length=MAX_OBSTACLES)] = []
+    floor: Annotated[list[PatchSpec], Field(max_length=MAX_PATCHES)] = []
+    items: Annotated[list[ItemSpec], Field(max_length=MAX_ITEM_KINDS)] = []
+
+    @field_validator("light", mode="before")
+    @classmethod
+    def _one_or_many(cls, v):
+        return [v] if isinstance(v, dict) else v  # `[light]` is a list of one `[[light]]`
+
+
+_TABLES = {"nest": NestSpec, "start": RegionSpec, "obstacle": RegionSpec, "light": LightSpec,
+           "floor": PatchSpec, "items": ItemSpec}
 
 
 def _spec_for(loc: tuple) -> type[BaseModel] | None:
     keys = [k for k in loc if isinstance(k, str)]
     if not keys:
         return ArenaSpec
-    if keys[0] in ("nest", "start", "obstacle") and len(keys) == 1:
-        return RegionSpec
-    if keys[0] == "light" and len(keys) == 1:
-        return LightSpec
+    if len(keys) == 1:
+        return _TABLES.get(keys[0])
     return None
 
 
@@ -177,9 +295,12 @@ def _short(value: Any, limit: int = 60) -> str:
     return s if len(s) <= limit else s[: limit - 3] + "..."
 
 
-def _from_validation_error(err: ValidationError, path: str | None) -> ArenaError:
+def _from_validation_error(err: ValidationError, path: str | None, data: dict | None = None) -> ArenaError:
     e = err.errors()[0]
     loc = tuple(e["loc"])
+    if (len(loc) > 1 and loc[0] == "light" and loc[1] == 0 and isinstance(data, dict)
+            and isinstance(data.get("light"), dict)):
+        loc = ("light", *loc[2:])  # a single `[light]` table: no index in its fields' names
     kind = e["type"]
     if kind == "extra_forbidden":
         spec = _spec_for(loc[:-1])
@@ -199,7 +320,10 @@ def _from_validation_error(err: ValidationError, path: str | None) -> ArenaError
                           f"(got {_short(e.get('input'))})")
     if kind == "missing":
         return ArenaError(path, _dotted(loc), "missing required field",
-                          "see the format reference in runtime/arena.py")
+                          "see the format reference in runtime/sim/arena.py or docs/runtime.md")
+    if kind == "string_pattern_mismatch" and loc and loc[-1] == "name":
+        return ArenaError(path, _dotted(loc), f"{_short(e.get('input'))} is not a name",
+                          "letters, digits and _, not starting with a digit")
     msg = e["msg"]
     if msg.startswith("Value error, "):
         return ArenaError(path, _dotted(loc), msg[len("Value error, "):])
@@ -221,11 +345,94 @@ class _Cache(dict):
         return (_Cache, ())
 
 
+class Shape(BaseModel):
+    """A region of the floor: a polygon (``vertices``, counter-clockwise), or a disc
+    (``circle = (x, y, r)``, its ``vertices`` a ``CIRCLE_SEGMENTS``-gon for pictures).
+    :meth:`contains` is exact for both, strict inside (a point on the edge is outside)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    vertices: tuple[Vertex, ...]
+    circle: tuple[float, float, float] | None = None
+
+    _cache: _Cache = PrivateAttr(default_factory=_Cache)
+
+    @property
+    def polygon(self) -> Polygon:
+        c = self._cache
+        if "poly" not in c:
+            c["poly"] = _prepared(Polygon(self.vertices))
+        return c["poly"]
+
+    @property
+    def rect(self) -> tuple[float, float, float, float] | None:
+        """``(x0, y0, x1, y1)`` when the shape is an axis-aligned rectangle."""
+        c = self._cache
+        if "rect" not in c:
+            v = np.asarray(self.vertices)
+            x0, y0 = v.min(axis=0)
+            x1, y1 = v.max(axis=0)
+            square = (self.circle is None and len(v) == 4
+                      and np.all((v[:, 0] == x0) | (v[:, 0] == x1))
+                      and np.all((v[:, 1] == y0) | (v[:, 1] == y1)))
+            c["rect"] = (float(x0), float(y0), float(x1), float(y1)) if square else None
+        return c["rect"]
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        if self.circle is not None:
+            x, y, r = self.circle
+            return (x - r, y - r, x + r, y + r)
+        return tuple(float(b) for b in self.polygon.bounds)
+
+    def contains(self, xy) -> np.ndarray:
+        """Which points ``xy`` (shape (..., 2)) lie inside."""
+        xy = np.asarray(xy, dtype=np.float64)
+        x, y = xy[..., 0], xy[..., 1]
+        if self.circle is not None:
+            cx, cy, r = self.circle
+            return (x - cx) ** 2 + (y - cy) ** 2 < r * r
+        rect = self.rect
+        if rect is not None:
+            return (x > rect[0]) & (x < rect[2]) & (y > rect[1]) & (y < rect[3])
+        return shapely.contains_xy(self.polygon, x, y)
+
+
+class FloorPatch(BaseModel):
+    """A ``[[floor]]`` patch: its shape, the grey level the ground sensor reads there, and the
+    colour pictures draw it in."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    shape: Shape
+    grey: float
+    rgb: tuple[int, int, int]
+
+
+class ItemKind(BaseModel):
+    """An ``[[items]]`` kind (see the module docstring): ``count`` items, at ``positions`` or
+    at random in ``region``; what a delivery does; the floor's grey under one."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str
+    radius: float
+    count: int
+    positions: tuple[Vertex, ...] = ()  # explicit places, () when placed at random
+    region: Shape | None = None  # where random placements and respawns go
+    on_delivery: Literal["respawn", "gone"] = "respawn"
+    grey: float = ITEM_GREY
+    rgb: tuple[int, int, int] = (0, 0, 0)
+    auto: bool = False
+
+
 class Arena(BaseModel):
     """A validated arena. Vertex sequences are tuples of ``(x, y)`` (counter-clockwise).
 
     Build one with :func:`load_arena` or :func:`parse_arena` (they run the geometric checks);
-    constructing ``Arena(...)`` directly only checks types.
+    constructing ``Arena(...)`` directly only checks types. ``nest``, ``goal`` and the lights
+    are optional; ``lights`` holds every light as ``((x, y), intensity)``, and
+    ``light_position`` / ``light_intensity`` are the first one's (None: no light).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -234,15 +441,36 @@ class Arena(BaseModel):
     description: str = ""
     width: float
     height: float
-    nest: tuple[Vertex, ...]
-    light_position: Vertex
+    nest: tuple[Vertex, ...] | None = None
+    nest_grey: float = NEST_GREY
+    light_position: Vertex | None = None
     light_intensity: float = DEFAULT_LIGHT_INTENSITY
-    goal: Vertex
+    lights: tuple[tuple[Vertex, float], ...] = ()
+    goal: Vertex | None = None
     start: tuple[Vertex, ...]
     obstacles: tuple[tuple[Vertex, ...], ...] = ()
+    floor: tuple[FloorPatch, ...] = ()
+    items: tuple[ItemKind, ...] = ()
     source_path: str | None = None
 
     _cache: _Cache = PrivateAttr(default_factory=_Cache)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _first_light(cls, data):
+        """``lights`` and the first light's ``light_position`` / ``light_intensity`` agree,
+        whichever was given."""
+        if not isinstance(data, dict):
+            return data
+        data = dict(data)
+        if data.get("lights"):
+            (x, y), intensity = data["lights"][0]
+            data["light_position"] = (x, y)
+            data["light_intensity"] = intensity
+        elif data.get("light_position") is not None:
+            data["lights"] = ((tuple(data["light_position"]),
+                               data.get("light_intensity", DEFAULT_LIGHT_INTENSITY)),)
+        return data
 
     def _cached(self, key: Any, make):
         c = self._cache
@@ -250,9 +478,20 @@ class Arena(BaseModel):
             c[key] = make()
         return c[key]
 
+    # -- what the arena has --------------------------------------------------------------
+    @property
+    def has_goal(self) -> bool:
+        return self.goal is not None
+
+    @property
+    def has_nest(self) -> bool:
+        return self.nest is not None
+
     # -- shapely views -------------------------------------------------------------------
     @property
-    def nest_polygon(self) -> Polygon:
+    def nest_polygon(self) -> Polygon | None:
+        if self.nest is None:
+            return None
         return self._cached("nest", lambda: _prepared(Polygon(self.nest)))
 
     @property
@@ -264,7 +503,9 @@ class Arena(BaseModel):
         return self._cached("obstacle_polys", lambda: tuple(Polygon(o) for o in self.obstacles))
 
     @property
-    def nest_centroid(self) -> Vertex:
+    def nest_centroid(self) -> Vertex | None:
+        if self.nest is None:
+            return None
         c = self.nest_polygon.centroid
         return (c.x, c.y)
 
@@ -273,6 +514,20 @@ class Arena(BaseModel):
         """The point paths start from (the start area's centroid)."""
         c = self.start_polygon.centroid
         return (c.x, c.y)
+
+    def floor_patches(self) -> tuple[FloorPatch, ...]:
+        """What the ground sensor reads, bottom to top: the nest (its ``nest_grey``), then the
+        ``[[floor]]`` patches in order; the floor under none of them is white (1.0)."""
+
+        def make():
+            out = []
+            if self.nest is not None:
+                g = round(255 * self.nest_grey)
+                out.append(FloorPatch(shape=Shape(vertices=self.nest), grey=self.nest_grey,
+                                      rgb=(g, g, g)))
+            return tuple(out) + self.floor
+
+        return self._cached("floor_patches", make)
 
     def obstacle_union(self):
         """Union of all obstacles (an empty geometry when there are none)."""
@@ -330,8 +585,11 @@ class Arena(BaseModel):
 
     # -- queries -------------------------------------------------------------------------
     def nest_contains(self, xy) -> np.ndarray:
-        """Boolean array: which points ``xy`` (shape (..., 2)) are inside the nest."""
+        """Boolean array: which points ``xy`` (shape (..., 2)) are inside the nest (none, in an
+        arena without one)."""
         xy = np.asarray(xy, dtype=np.float64)
+        if self.nest is None:
+            return np.zeros(xy.shape[:-1], dtype=bool)
         return shapely.contains_xy(self.nest_polygon, xy[..., 0], xy[..., 1])
 
     def sample_start(self, n: int, radius: float = FOOTBOT_RADIUS,
@@ -475,6 +733,8 @@ def parse_arena(text: str, path: str | None = None) -> Arena:
         what = m.group(1) if m else msg
         raise ArenaError(path, "toml", f"syntax error at {where}: {what}" if where else
                          f"syntax error: {what}", "check quotes, brackets and `key = value`") from None
+    except ValueError as e:  # tomllib's own limits (an integer of thousands of digits)
+        raise ArenaError(path, "toml", f"a value TOML cannot read: {e}") from None
     return arena_from_dict(data, path)
 
 
@@ -483,11 +743,11 @@ def arena_from_dict(data: dict, path: str | None = None) -> Arena:
     try:
         spec = ArenaSpec.model_validate(data)
     except ValidationError as e:
-        raise _from_validation_error(e, path) from None
-    return _build(spec, path)
+        raise _from_validation_error(e, path, data) from None
+    return _build(spec, path, light_table=isinstance(data.get("light"), dict))
 
 
-def _region(spec: RegionSpec, field: str, path: str | None) -> tuple[Polygon, str]:
+def _region(spec, field: str, path: str | None) -> tuple[Polygon, str]:
     if spec.rect is not None:
         x0, y0, x1, y1 = spec.rect
         f = f"{field}.rect"
@@ -513,6 +773,51 @@ def _region(spec: RegionSpec, field: str, path: str | None) -> tuple[Polygon, st
     return orient(poly, 1.0), f
 
 
+def _shape(spec, field: str, path: str | None, dims: str, w: float, h: float) -> tuple[Shape, Polygon, str]:
+    """A patch's or an item region's shape (rect, polygon or circle), inside the arena."""
+    if spec.circle is not None:
+        x, y, r = spec.circle
+        f = f"{field}.circle"
+        if not r > 0:
+            raise ArenaError(path, f, f"the radius must be positive (got {r:g})",
+                             "circle is [x, y, radius]")
+        if x - r < -_AREA_EPS or y - r < -_AREA_EPS or x + r > w + _AREA_EPS or y + r > h + _AREA_EPS:
+            raise ArenaError(path, f, f"circle extends outside {dims}")
+        poly = orient(Point(x, y).buffer(r, quad_segs=CIRCLE_SEGMENTS // 4), 1.0)
+        return Shape(vertices=_verts(poly), circle=(float(x), float(y), float(r))), poly, f
+    poly, f = _region(spec, field, path)
+    if _outside(poly, box(0, 0, w, h)):
+        raise ArenaError(path, f, f"extends outside {dims}")
+    return Shape(vertices=_verts(poly)), poly, f
+
+
+def _shade(spec, field: str, path: str | None, default: float) -> tuple[float, tuple[int, int, int]]:
+    """``(grey, rgb)`` of a patch or an item kind from its ``grey`` or ``colour``."""
+    if spec.colour is not None:
+        rgb = _colour(spec.colour)
+        if rgb is None:
+            from fsmlang import palette
+
+            names = ", ".join(palette.COLOURS)
+            raise ArenaError(path, f"{field}.colour", f"unknown colour {spec.colour!r}",
+                             f"a palette name ({names}) or \"#rrggbb\"")
+        r, g, b = rgb
+        return (0.299 * r + 0.587 * g + 0.114 * b) / 255.0, rgb
+    grey = default if spec.grey is None else float(spec.grey)
+    level = round(255 * grey)
+    return grey, (level, level, level)
+
+
+def _colour(text: str) -> tuple[int, int, int] | None:
+    from fsmlang import palette
+
+    if text in palette.COLOURS:
+        return tuple(palette.COLOURS[text])
+    if re.fullmatch(r"#[0-9a-fA-F]{6}", text):
+        return (int(text[1:3], 16), int(text[3:5], 16), int(text[5:7], 16))
+    return None
+
+
 def _verts(poly: Polygon) -> tuple[Vertex, ...]:
     return tuple((float(x), float(y)) for x, y in poly.exterior.coords[:-1])
 
@@ -521,7 +826,7 @@ def _outside(poly: Polygon, arena_box: Polygon) -> bool:
     return poly.difference(arena_box).area > _AREA_EPS
 
 
-def _build(spec: ArenaSpec, path: str | None) -> Arena:
+def _build(spec: ArenaSpec, path: str | None, light_table: bool = True) -> Arena:
     w, h = spec.size
     r = FOOTBOT_RADIUS
     if not (w > 0 and h > 0):
@@ -531,16 +836,21 @@ def _build(spec: ArenaSpec, path: str | None) -> Arena:
     abox = box(0, 0, w, h)
     dims = f"the {w:g} x {h:g} m arena"
 
-    nest, nest_f = _region(spec.nest, "nest", path)
-    if _outside(nest, abox):
-        raise ArenaError(path, nest_f, f"nest extends outside {dims}",
-                         "coordinates start at (0, 0) in the lower-left corner")
+    nest = nest_f = None
+    if spec.nest is not None:
+        nest, nest_f = _region(spec.nest, "nest", path)
+        if _outside(nest, abox):
+            raise ArenaError(path, nest_f, f"nest extends outside {dims}",
+                             "coordinates start at (0, 0) in the lower-left corner")
+    whole_floor = False
     if spec.start is not None:
         start, start_f = _region(spec.start, "start", path)
         if _outside(start, abox):
             raise ArenaError(path, start_f, f"start area extends outside {dims}")
-    else:
+    elif nest is not None:
         start, start_f = nest, nest_f
+    else:  # no nest, no start: robots are placed anywhere on the free floor
+        start, start_f, whole_floor = orient(abox, 1.0), "start", True
 
     obstacles: list[Polygon] = []
     for i, o in enumerate(spec.obstacle):
@@ -550,20 +860,80 @@ def _build(spec: ArenaSpec, path: str | None) -> Arena:
                              "outer walls are implicit; obstacles must lie inside")
         obstacles.append(poly)
 
-    for i, poly in enumerate(obstacles):
-        if start.intersection(poly).area > _AREA_EPS:
-            what = "start area" if spec.start is not None else "start area (the nest)"
-            raise ArenaError(path, start_f, f"{what} overlaps obstacle[{i}]",
-                             "robots are placed there; move the obstacle or shrink the area")
+    if not whole_floor:
+        for i, poly in enumerate(obstacles):
+            if start.intersection(poly).area > _AREA_EPS:
+                what = "start area" if spec.start is not None else "start area (the nest)"
+                raise ArenaError(path, start_f, f"{what} overlaps obstacle[{i}]",
+                                 "robots are placed there; move the obstacle or shrink the area")
 
-    lx, ly = spec.light.position if spec.light.position is not None else (
-        nest.centroid.x, nest.centroid.y)
-    if not (0 <= lx <= w and 0 <= ly <= h):
-        raise ArenaError(path, "light.position", f"light ({lx:g}, {ly:g}) is outside {dims}")
-    if not spec.light.intensity > 0:
-        raise ArenaError(path, "light.intensity", "intensity must be positive")
+    lights = _lights(spec, nest, path, dims, w, h, light_table)
 
-    gx, gy = spec.goal
+    goal = None
+    if spec.goal is not None:
+        goal = _goal(spec.goal, obstacles, path, dims, w, h)
+
+    floor = []
+    for i, p in enumerate(spec.floor):
+        shape, _, _ = _shape(p, f"floor[{i}]", path, dims, w, h)
+        grey, rgb = _shade(p, f"floor[{i}]", path, FLOOR_GREY)
+        floor.append(FloorPatch(shape=shape, grey=grey, rgb=rgb))
+
+    items = _items(spec, obstacles, path, dims, w, h)
+
+    arena = Arena(
+        name=spec.name, description=spec.description, width=w, height=h,
+        nest=None if nest is None else _verts(nest),
+        nest_grey=NEST_GREY if spec.nest is None else float(spec.nest.grey),
+        lights=lights, goal=goal, start=_verts(start),
+        obstacles=tuple(_verts(p) for p in obstacles), floor=tuple(floor), items=items,
+        source_path=path,
+    )
+    if goal is None:
+        return arena
+
+    free = arena.free_space(r)
+    sx, sy = arena.start_centroid
+    s = Point(sx, sy)
+    comp = next((p for p in shapely.get_parts(free) if p.covers(s)), None)
+    if comp is None:
+        raise ArenaError(path, start_f, f"the start centroid ({sx:.2f}, {sy:.2f}) is within a "
+                         f"foot-bot radius of a wall or obstacle (or outside the start area's "
+                         f"free space)", "paths start there; make the start area convex and clear")
+    gx, gy = goal
+    if not comp.covers(Point(gx, gy)):
+        raise ArenaError(path, "goal", f"goal ({gx:g}, {gy:g}) is unreachable from the start "
+                         f"({sx:.2f}, {sy:.2f}) for a foot-bot of radius {r:.3f} m",
+                         f"gaps between obstacles must be wider than {2 * r:.2f} m")
+    return arena
+
+
+def _lights(spec: ArenaSpec, nest, path, dims, w, h, light_table: bool) -> tuple:
+    if spec.light is None:  # no light given: one above the nest, if there is a nest
+        if nest is None:
+            return ()
+        return (((nest.centroid.x, nest.centroid.y), DEFAULT_LIGHT_INTENSITY),)
+    out = []
+    for i, light in enumerate(spec.light):
+        f = "light" if light_table else f"light[{i}]"
+        if light.position is not None:
+            lx, ly = light.position
+        elif nest is not None:
+            lx, ly = nest.centroid.x, nest.centroid.y
+        else:
+            raise ArenaError(path, f"{f}.position", "missing required field",
+                             "there is no nest for the light to hang above: give its position")
+        if not (0 <= lx <= w and 0 <= ly <= h):
+            raise ArenaError(path, f"{f}.position", f"light ({lx:g}, {ly:g}) is outside {dims}")
+        if not light.intensity > 0:
+            raise ArenaError(path, f"{f}.intensity", "intensity must be positive")
+        out.append(((float(lx), float(ly)), float(light.intensity)))
+    return tuple(out)
+
+
+def _goal(xy, obstacles, path, dims, w, h) -> Vertex:
+    r = FOOTBOT_RADIUS
+    gx, gy = xy
     if not (0 < gx < w and 0 < gy < h):
         raise ArenaError(path, "goal", f"goal ({gx:g}, {gy:g}) is outside {dims}")
     wall_d = min(gx, gy, w - gx, h - gy)
@@ -578,24 +948,41 @@ def _build(spec: ArenaSpec, path: str | None) -> Arena:
         if d < r:
             raise ArenaError(path, "goal", f"goal is {d:.3f} m from obstacle[{i}], closer than "
                              f"the foot-bot radius {r:.3f} m", "a robot could never reach it")
+    return (float(gx), float(gy))
 
-    arena = Arena(
-        name=spec.name, description=spec.description, width=w, height=h,
-        nest=_verts(nest), light_position=(lx, ly), light_intensity=spec.light.intensity,
-        goal=(gx, gy), start=_verts(start), obstacles=tuple(_verts(p) for p in obstacles),
-        source_path=path,
-    )
 
-    free = arena.free_space(r)
-    sx, sy = arena.start_centroid
-    s = Point(sx, sy)
-    comp = next((p for p in shapely.get_parts(free) if p.covers(s)), None)
-    if comp is None:
-        raise ArenaError(path, start_f, f"the start centroid ({sx:.2f}, {sy:.2f}) is within a "
-                         f"foot-bot radius of a wall or obstacle (or outside the start area's "
-                         f"free space)", "paths start there; make the start area convex and clear")
-    if not comp.covers(g):
-        raise ArenaError(path, "goal", f"goal ({gx:g}, {gy:g}) is unreachable from the start "
-                         f"({sx:.2f}, {sy:.2f}) for a foot-bot of radius {r:.3f} m",
-                         f"gaps between obstacles must be wider than {2 * r:.2f} m")
-    return arena
+def _items(spec: ArenaSpec, obstacles, path, dims, w, h) -> tuple[ItemKind, ...]:
+    union = shapely.union_all(obstacles) if obstacles else Polygon()
+    seen: dict[str, int] = {}
+    total = 0
+    out = []
+    for i, it in enumerate(spec.items):
+        f = f"items[{i}]"
+        if it.name in seen:
+            raise ArenaError(path, f"{f}.name", f"`{it.name}` names items[{seen[it.name]}] already",
+                             "each kind of item needs its own name")
+        seen[it.name] = i
+        region = None
+        if any(getattr(it, k) is not None for k in ("rect", "polygon", "circle")):
+            region, poly, rf = _shape(it, f, path, dims, w, h)
+            if poly.difference(union).area <= _AREA_EPS:
+                raise ArenaError(path, rf, "the region lies under obstacles: no floor to place "
+                                 "items on")
+        positions: tuple[Vertex, ...] = ()
+        if it.positions is not None:
+            for j, (x, y) in enumerate(it.positions):
+                pf = f"{f}.positions[{j}]"
+                if not (0 < x < w and 0 < y < h):
+                    raise ArenaError(path, pf, f"({x:g}, {y:g}) is outside {dims}")
+                if not union.is_empty and union.covers(Point(x, y)):
+                    raise ArenaError(path, pf, f"({x:g}, {y:g}) lies in an obstacle")
+            positions = tuple((float(x), float(y)) for x, y in it.positions)
+        count = it.count if it.count is not None else len(positions)
+        total += count
+        if total > MAX_ITEMS:
+            raise ArenaError(path, f, f"more than {MAX_ITEMS:,} items in all")
+        grey, rgb = _shade(it, f, path, ITEM_GREY)
+        out.append(ItemKind(name=it.name, radius=float(it.radius), count=count, positions=positions,
+                            region=region, on_delivery=it.on_delivery, grey=grey, rgb=rgb,
+                            auto=it.auto))
+    return tuple(out)

@@ -18,6 +18,11 @@
   whether the path existed at the last tick.
 * **active robot-seconds**: the sum over ticks of the alive robots in states not marked ``idle``,
   times the tick length. **engaged robots**: robots that were ever in a ``path`` state.
+
+An arena without a goal has no path: nothing forms, and the run's summary leaves the path's keys
+out. (Without a nest, the chain would start at the start area's centroid.) The swarm-level
+metrics a run declares (items delivered, energy, clusters, ...) are in
+:mod:`runtime.sim.swarm_metrics`.
 """
 
 from __future__ import annotations
@@ -65,7 +70,7 @@ class Metrics:
     tick_seconds: float
     link_range: float
     nest: tuple[float, float]
-    goal: tuple[float, float]
+    goal: tuple[float, float] | None  # None: no path can form
     obstacles: object
     hold_ticks: int = 50
     settle_ticks: int = 100
@@ -88,7 +93,7 @@ class Metrics:
     def update(self, tick: int, positions: np.ndarray, on_path: np.ndarray, active: np.ndarray) -> None:
         self.active_ticks += int(active.sum())
         self.ever_path |= on_path
-        if not on_path.any():
+        if not on_path.any() or self.goal is None:  # no goal: no path to form
             found = None
         else:
             found = chain(positions[on_path], self.nest, self.goal, self.link_range, self.obstacles)

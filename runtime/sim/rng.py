@@ -28,6 +28,7 @@ _MASK = 0xFFFFFFFFFFFFFFFF
 STREAM_HEADING = 1 << 40
 STREAM_RAB_DROP = (1 << 40) + 1
 STREAM_RAB_NOISE = (1 << 40) + 2
+STREAM_ITEMS = (1 << 40) + 3  # item placements and respawns (runtime.sim.items)
 
 
 def _u64(x) -> np.ndarray:

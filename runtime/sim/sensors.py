@@ -16,9 +16,9 @@ Proximity (ARGoS ``footbot_proximity``, ``footbot_proximity_default_sensor.cpp``
     overlaps the body (a contact inside the collision slop) reads 1.
 
 Light (ARGoS ``footbot_light`` ``rot_z_only``), two switchable models (``light_model``)
-    Each light (here the arena's one light, at ``arena.light_position`` with intensity
-    ``arena.light_intensity``; not occluded, as it hangs above the arena) gives a raw value
-    ``v`` from the distance ``x`` between the robot's centre and the light:
+    Each light of the arena (``arena.lights``: position and intensity ``I``; not occluded, as it
+    hangs above the arena) gives a raw value ``v`` from the distance ``x`` between the robot's
+    centre and the light:
 
     * ``"argos"`` (what ARGoS's code computes): ``v = exp(-2 x / I)`` for ``x / I <= 2.5``,
       else 0;
@@ -26,14 +26,15 @@ Light (ARGoS ``footbot_light`` ``rot_z_only``), two switchable models (``light_m
 
     As in ARGoS's code, ``v`` is spread over the sensors (at the proximity rays' angles) within
     90 degrees of the light's bearing ``b``, scaled linearly by the angular distance: sensor ``k``
-    reads ``v * max(0, 1 - 2 |b - a_k| / pi)`` (13 of the 24 sensors see a light), clamped
-    to [0, 1].
+    reads ``v * max(0, 1 - 2 |b - a_k| / pi)`` (13 of the 24 sensors see a light). As in
+    ARGoS, every light's contribution is added up and the sum clamped to [0, 1]; an arena
+    without lights reads 0 everywhere.
 
 Omnidirectional camera (ARGoS ``colored_blob_omnidirectional_camera``)
     One blob per other robot whose LED is not black (``palette.OFF``), at the robot's centre,
-    plus two landmarks: the goal marker at ``arena.goal`` (``palette.GOAL``) and the nest beacon
-    (``palette.NEST``) at the nest's centroid (where the arena's light hangs by default), each
-    within ``camera_range`` of the robot's centre. Obstacles occlude blobs; robots do not (the
+    plus two landmarks, where the arena has them: the goal marker at ``arena.goal``
+    (``palette.GOAL``) and the nest beacon (``palette.NEST``) at the nest's centroid (where the
+    arena's light hangs by default), each within ``camera_range`` of the robot's centre. Obstacles occlude blobs; robots do not (the
     camera looks down on the LED rings from above the robots). ARGoS sees each of a robot's
     LEDs; a controller here sees one blob per robot.
 
@@ -44,7 +45,9 @@ Range and bearing (ARGoS ``range_and_bearing`` medium)
     to the range only (ARGoS also perturbs the direction). Draws come from
     :mod:`runtime.sim.rng`, keyed by (seed, tick, sender, receiver).
 
-Ground: ``on_nest`` from ``arena.nest_contains``. Positioning: exact pose.
+Ground: ``on_nest`` from ``arena.nest_contains`` (the robot's centre in the nest); ``ground``,
+the four motor-ground readings of :mod:`runtime.sim.floor`, computed when first read.
+Positioning: exact pose.
 """
 
 from __future__ import annotations
@@ -98,6 +101,21 @@ def light_readings(position: np.ndarray, heading: np.ndarray, light_position, in
                    model: str = "argos") -> np.ndarray:
     """The 24 light readings ``(N, 24)`` for one light (see the module docstring)."""
     pos = np.asarray(position, dtype=np.float64).reshape(-1, 2)
+    return np.clip(_light_contribution(pos, heading, light_position, intensity, model), 0.0, 1.0)
+
+
+def light_sum(position: np.ndarray, heading: np.ndarray, lights, model: str = "argos") -> np.ndarray:
+    """The 24 light readings ``(N, 24)`` for every light of ``lights`` (rows ``x, y,
+    intensity``): each light's contribution (see the module docstring) added up, then clamped
+    to [0, 1], as ARGoS's light sensor does. No lights: zeros."""
+    pos = np.asarray(position, dtype=np.float64).reshape(-1, 2)
+    total = np.zeros((len(pos), len(SENSOR_ANGLES)))
+    for x, y, intensity in np.asarray(lights, dtype=np.float64).reshape(-1, 3):
+        total += _light_contribution(pos, heading, (x, y), float(intensity), model)
+    return np.clip(total, 0.0, 1.0)
+
+
+def _light_contribution(pos, heading, light_position, intensity: float, model: str) -> np.ndarray:
     to_light = np.asarray(light_position, dtype=np.float64) - pos
     x = np.hypot(to_light[:, 0], to_light[:, 1])
     if model == "argos":
@@ -110,8 +128,7 @@ def light_readings(position: np.ndarray, heading: np.ndarray, light_position, in
         raise ValueError(f"unknown light model {model!r} (use 'argos' or 'paper')")
     bearing = np.arctan2(to_light[:, 1], to_light[:, 0]) - np.asarray(heading, dtype=np.float64)
     delta = np.abs(wrap(bearing[:, None] - SENSOR_ANGLES[None, :]))
-    scale = np.maximum(0.0, 1.0 - 2.0 * delta / np.pi)
-    return np.clip(value[:, None] * scale, 0.0, 1.0)
+    return value[:, None] * np.maximum(0.0, 1.0 - 2.0 * delta / np.pi)
 
 
 def wrap(angle):
@@ -148,6 +165,12 @@ class Percepts:
     # msg_bearing, (M,) rad in the receiver's frame: given, or made by this on first use
     bearings: Callable[[], np.ndarray] | None = field(default=None, repr=False)
     _msg_bearing: np.ndarray | None = field(default=None, repr=False)
+    # carried_kind, (N,) int16: the kind of item each robot carries (-1 none) when sensed; None
+    # in an arena without items
+    carried_kind: np.ndarray | None = field(default=None, repr=False)
+    # ground, (N, 4) grey levels: given, or made by this on first use (None: a white floor)
+    grounds: Callable[[], np.ndarray] | None = field(default=None, repr=False)
+    _ground: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n(self) -> int:
@@ -159,6 +182,20 @@ class Percepts:
         if self._msg_bearing is None:
             self._msg_bearing = self.bearings()
         return self._msg_bearing
+
+    @property
+    def ground(self) -> np.ndarray:
+        """(N, 4) grey levels under the four motor-ground sensors (see runtime.sim.floor)."""
+        if self._ground is None:
+            self._ground = self.grounds() if self.grounds is not None else np.ones((self.n, 4))
+        return self._ground
+
+    @property
+    def carrying(self) -> np.ndarray:
+        """(N,) bool: which robots carried an item when sensed."""
+        if self.carried_kind is None:
+            return np.zeros(self.n, dtype=bool)
+        return self.carried_kind >= 0
 
     @property
     def msg_data(self) -> np.ndarray:
@@ -180,10 +217,12 @@ class Percepts:
 
     @classmethod
     def build(cls, n: int, *, position=None, heading=None, proximity=None, light=None,
-              on_nest=None, blobs=(), messages=(), nbytes: int = 10) -> Percepts:
+              on_nest=None, blobs=(), messages=(), nbytes: int = 10, ground=None,
+              carried_kind=None) -> Percepts:
         """Percepts from plain lists, for tests and tools: ``blobs`` of ``(receiver, colour,
         distance, angle)``, ``messages`` of ``(receiver, sender, range, bearing, data)`` (data:
-        up to ``nbytes`` ints). Missing arrays are zeros (no proximity, no light, off nest)."""
+        up to ``nbytes`` ints), ``ground`` (N, 4), ``carried_kind`` (N,) (-1 none). Missing
+        arrays are zeros (no proximity, no light, off nest), a white floor, nothing carried."""
         pos = np.zeros((n, 2)) if position is None else np.asarray(position, np.float64).reshape(n, 2)
         hd = np.zeros(n) if heading is None else np.broadcast_to(np.asarray(heading, np.float64), (n,)).copy()
         prox = np.zeros((n, N_RAYS)) if proximity is None else np.asarray(proximity, np.float64)
@@ -211,6 +250,8 @@ class Percepts:
             msg_sender=np.array([e[1] for e in m], dtype=np.int32),
             msg_range=np.array([e[2] for e in m], dtype=np.float64),
             _msg_data=data, _msg_bearing=np.array([e[3] for e in m], dtype=np.float64),
+            carried_kind=None if carried_kind is None else np.asarray(carried_kind, np.int16).reshape(n),
+            _ground=None if ground is None else np.asarray(ground, np.float64).reshape(n, 4),
         )
 
 
@@ -237,8 +278,10 @@ def edge_grid(arena, cell: float = 0.5) -> EdgeGrid:
     return grid
 
 
-def nest_beacon(arena) -> tuple[float, float]:
-    """Where the camera sees the nest: the nest polygon's centroid."""
+def nest_beacon(arena) -> tuple[float, float] | None:
+    """Where the camera sees the nest: the nest polygon's centroid (None: no nest)."""
+    if getattr(arena, "nest", None) is None:
+        return None
     c = getattr(arena, "nest_centroid", None)
     if c is not None:
         return (float(c[0]), float(c[1]))
@@ -262,10 +305,16 @@ class Sensing:
         self.config = config
         self.seed = int(seed)
         self.grid = edge_grid(arena, config.edge_cell)
-        self.landmarks = np.array([arena.goal, nest_beacon(arena)], dtype=np.float64)
-        self.landmark_colours = np.array([palette.GOAL, palette.NEST], dtype=np.int16)
-        self.light_position = np.asarray(arena.light_position, dtype=np.float64)
-        self.light_intensity = float(arena.light_intensity)
+        marks = [(xy, colour) for xy, colour in ((arena.goal, palette.GOAL),
+                                                  (nest_beacon(arena), palette.NEST))
+                 if xy is not None]
+        self.landmarks = np.array([xy for xy, _ in marks], dtype=np.float64).reshape(-1, 2)
+        self.landmark_colours = np.array([c for _, c in marks], dtype=np.int16)
+        lights = getattr(arena, "lights", None)
+        if lights is None:  # an arena-like object with the one light's fields only
+            lights = () if arena.light_position is None else \
+                ((arena.light_position, arena.light_intensity),)
+        self.lights = np.array([(x, y, i) for (x, y), i in lights], dtype=np.float64).reshape(-1, 3)
         self._rab_buffers, self._camera_buffers = kernels.CsrBuffers(), kernels.CsrBuffers()
 
     def sense(self, position, heading, alive, leds, payload, tick: int,
@@ -364,9 +413,12 @@ class Sensing:
         proximity = kernels.proximity_readings(ray, _PROX_SATURATION, _PROX_A, _PROX_B)
         if cfg.light_model not in ("argos", "paper"):
             raise ValueError(f"unknown light model {cfg.light_model!r} (use 'argos' or 'paper')")
-        light = kernels.light_kernel(pos, hd, float(self.light_position[0]),
-                                     float(self.light_position[1]), self.light_intensity,
-                                     cfg.light_model == "paper", SENSOR_ANGLES)
+        if len(self.lights) == 1:
+            lx, ly, li = (float(v) for v in self.lights[0])
+            light = kernels.light_kernel(pos, hd, lx, ly, li, cfg.light_model == "paper",
+                                         SENSOR_ANGLES)
+        else:
+            light = light_sum(pos, hd, self.lights, cfg.light_model)
         on_nest = np.asarray(self.arena.nest_contains(pos), dtype=bool)
         timings["sensing"] = timings.get("sensing", 0.0) + perf_counter() - t2
 
@@ -382,5 +434,5 @@ class Sensing:
 
 __all__ = [
     "FOOTBOT_RADIUS", "SENSOR_ANGLES", "Percepts", "Sensing", "edge_grid", "light_readings",
-    "nest_beacon", "proximity_distance", "proximity_reading", "wrap",
+    "light_sum", "nest_beacon", "proximity_distance", "proximity_reading", "wrap",
 ]

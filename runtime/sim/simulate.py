@@ -20,6 +20,7 @@ from runtime.sim import primitives
 from runtime.sim.arena import Arena
 from runtime.sim.interpreter import Program
 from runtime.sim.metrics import Metrics
+from runtime.sim.observer import Observer
 from runtime.sim.sensors import nest_beacon
 from runtime.sim.trace import Trace, TraceWriter
 from runtime.sim.world import World, WorldConfig
@@ -40,8 +41,19 @@ class Result:
     wall_seconds: float
     params: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
+    observer: Observer | None = None  # items, declared metrics (runtime.sim.observer)
+    path_metrics: bool = True  # False in an arena without a goal: the path keys are left out
 
     def summary(self) -> dict:
+        out = self._summary()
+        if not self.path_metrics:
+            for key in PATH_KEYS:
+                del out[key]
+        if self.observer is not None:
+            out.update(self.observer.summary())
+        return out
+
+    def _summary(self) -> dict:
         mt = self.metrics
         counts = np.bincount(self.final_states, minlength=len(self.state_names))
         return {
@@ -65,6 +77,11 @@ class Result:
         }
 
 
+PATH_KEYS = ("formed", "formation_tick", "path_length_m", "formation_path_length_m", "settled_tick",
+             "path_intact", "path")
+"""The summary's keys about the path (nest to goal), absent when the arena has no goal."""
+
+
 def failure_schedule(n: int, fraction: float, start: int, end: int, seed: int) -> dict[int, np.ndarray]:
     """Robots that fail and when: ``fraction`` of the swarm, at uniform ticks in [start, end)."""
     rng = np.random.default_rng([seed, 0xFA11])
@@ -80,7 +97,11 @@ def failure_schedule(n: int, fraction: float, start: int, end: int, seed: int) -
 def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_ticks: int = 30000,
              params: dict | None = None, config: WorldConfig | None = None, trace: TraceWriter | None = None,
              progress=None, stop_when_formed: bool = True, failures: dict[int, np.ndarray] | None = None,
-             hold_ticks: int = 50) -> Result:
+             hold_ticks: int = 50, measure=None, stop=None, record=None) -> Result:
+    """One trial. Beyond the path: ``measure``, the declared metrics (anything
+    :func:`runtime.sim.swarm_metrics.as_specs` takes); ``stop(view) -> bool``, asked every
+    tick whether the run ends there; ``record``, per-robot arrays for the trace (name ->
+    ``fn(view)``); see :mod:`runtime.sim.observer`."""
     started = wallclock.perf_counter()
     program = Program(graph, params)
     config = replace(config or WorldConfig(), rab_bytes=program.message_size)  # the layout's bytes
@@ -89,8 +110,11 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
                              go_straight_angle=program.steering["go_straight_angle"],
                              diffusion_delta=program.steering["diffusion_delta"])
     run = program.start(robots, seed, ctx)
-    metrics = Metrics(robots, config.tick, config.camera_range, nest_beacon(arena), tuple(arena.goal),
-                      arena.obstacle_union(), hold_ticks=hold_ticks)
+    metrics = Metrics(robots, config.tick, config.camera_range,
+                      nest_beacon(arena) or tuple(arena.start_centroid),
+                      None if arena.goal is None else tuple(arena.goal), arena.obstacle_union(),
+                      hold_ticks=hold_ticks)
+    observer = Observer.start(world, run, program, arena, measure, stop, record, trace)
     percepts = world.sense(np.full(robots, palette.OFF), run.payload())
     for phase in world.timings:  # the timings cover the ticks only, not this first look
         world.timings[phase] = 0.0
@@ -108,12 +132,14 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
         metrics.update(tick, world.position, on_path, active)
         if trace is not None:
             trace.record(tick, world.position, world.heading, run.state, leds, world.alive, run.fired)
+        if observer is not None:
+            observer.update(tick, active)
         if progress is not None:
             progress(tick)
-        if stop_when_formed and metrics.settled:
-            break
-        if program.terminal_states[run.state[world.alive]].all() and world.alive.any():
-            break
+        if observer is not None and observer.stopping:
+            break  # the caller's stop hook
+        if run.finished(world.alive, settled=stop_when_formed and metrics.settled):
+            break  # the behaviour's `stop` rule, or by default: the path settled, every robot terminal
         percepts = world.step(wheels, leds, payload)
     loop_seconds = wallclock.perf_counter() - loop_started
     timings = dict(world.timings, interpreter=interpreter_time)
@@ -121,7 +147,8 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
     return Result(behavior=graph.name, arena=arena.name, robots=robots, seed=seed, ticks=tick + 1,
                   metrics=metrics, state_names=program.state_names, labels=program.labels,
                   final_states=run.state.astype(np.int64), transition_counts=run.transition_counts,
-                  wall_seconds=wallclock.perf_counter() - started, params=program.params, timings=timings)
+                  wall_seconds=wallclock.perf_counter() - started, params=program.params, timings=timings,
+                  observer=observer, path_metrics=arena.goal is not None)
 
 
 def trace_meta(result: Result, graph: m.StateGraph, arena: Arena, config: WorldConfig) -> dict:
@@ -157,11 +184,12 @@ class Run:
 def trial(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_ticks: int = 30000,
           params: dict | None = None, config: WorldConfig | None = None,
           failures: dict[int, np.ndarray] | None = None, trace_every: int | None = None,
-          progress=None, hold_ticks: int = 50) -> Run:
+          progress=None, hold_ticks: int = 50, measure=None, stop=None, record=None) -> Run:
     """:func:`simulate`, recording one tick in ``trace_every`` (None: no trace)."""
     config = config or WorldConfig()
     writer = TraceWriter(trace_every) if trace_every else None
     result = simulate(graph, arena, robots, seed, max_ticks, params, config, trace=writer,
-                      progress=progress, failures=failures, hold_ticks=hold_ticks)
+                      progress=progress, failures=failures, hold_ticks=hold_ticks,
+                      measure=measure, stop=stop, record=record)
     trace = writer.trace(trace_meta(result, graph, arena, config)) if writer is not None else None
     return Run(result.summary(), result, trace)

@@ -18,7 +18,15 @@ split into convex pieces, so a robot cannot tunnel.
 
 Failure model (:meth:`World.fail`): the robot stops for good (its body becomes kinematic with
 zero velocity: an immovable obstacle for the others), its LED goes dark and it neither sends nor
-receives messages nor sees blobs.
+receives messages nor sees blobs. It keeps an item it carries.
+
+Robots act on the world (an arena with ``[[items]]``, see :mod:`runtime.sim.items`):
+:meth:`World.pick_up` and :meth:`World.drop` for a mask of robots, at once; the percepts of the
+tick (``carried_kind``, ``ground``) were sensed before, so a controller sees the change the next
+tick, as it sees its own commands act. Items of ``auto`` kinds are picked up and dropped by the
+world itself after physics and before sensing (ARGoS's loop functions' PreStep). Per-robot
+queries: :meth:`carrying`, :meth:`carried_kind`, :meth:`ground` (the four motor-ground readings,
+:mod:`runtime.sim.floor`) and :meth:`on_nest`.
 """
 
 from __future__ import annotations
@@ -34,6 +42,8 @@ from fsmlang import palette
 from fsmlang.errors import FsmlangError
 from runtime.sim import rng
 from runtime.sim.config import WorldConfig
+from runtime.sim.floor import Floor, ground_readings
+from runtime.sim.items import Items
 from runtime.sim.sensors import FOOTBOT_RADIUS, Percepts, Sensing, wrap
 
 
@@ -97,6 +107,10 @@ class World:
                                           "sensing": 0.0}
         self._build_space()
         self.sensing = Sensing(arena, config, self.seed)
+        self.items = Items(arena, n, self.seed) if getattr(arena, "items", ()) else None
+        self._floor: Floor | None = None
+        if self.items is not None:
+            self.timings["items"] = 0.0
 
     # -- physics setup --------------------------------------------------------------------
     def _build_space(self):
@@ -196,6 +210,10 @@ class World:
                                   f"of up to {np.abs(wheels).max():.3g} m/s); check the speeds the "
                                   "behaviour sets")
         self.timings["physics"] += perf_counter() - t0
+        if self.items is not None and self.items.has_auto:  # ARGoS's PreStep
+            t1 = perf_counter()
+            self.items.auto_step(self.position, self.alive, self.on_nest())
+            self.timings["items"] += perf_counter() - t1
         return self.sense(leds, payload)
 
     def sense(self, leds, payload) -> Percepts:
@@ -203,8 +221,75 @@ class World:
         leds = np.asarray(leds).astype(np.int16).reshape(self.n)
         leds = np.where(self.alive, leds, palette.OFF).astype(np.int16)
         self.leds = leds
-        return self.sensing.sense(self.position, self.heading, self.alive, leds, payload,
-                                  self.tick, self.timings)
+        percepts = self.sensing.sense(self.position, self.heading, self.alive, leds, payload,
+                                      self.tick, self.timings)
+        # the ground as it is now: items picked up or dropped later this tick do not change it
+        on_floor = self.items.on_floor() if self.items is not None else None
+        if on_floor is not None:
+            percepts.carried_kind = self.items.carried_kind()
+        percepts.grounds = lambda: ground_readings(self.floor, percepts.position, percepts.heading,
+                                                   on_floor)
+        return percepts
+
+    # -- acting on the world and reading it ------------------------------------------------
+    @property
+    def floor(self) -> Floor:
+        """The arena's floor (made on first use)."""
+        if self._floor is None:
+            self._floor = Floor(self.arena)
+        return self._floor
+
+    def pick_up(self, robots, kind: str | None = None) -> np.ndarray:
+        """The given robots (a bool mask ``(N,)`` or indices) that are alive and carry nothing
+        pick up the item under their centre, the nearest if several (see runtime.sim.items);
+        ``kind``: only items of that kind. Returns the ``(N,)`` mask of those that took one."""
+        if self.items is None:
+            return np.zeros(self.n, dtype=bool)
+        kinds = None
+        if kind is not None:
+            if kind not in self.items.names:
+                raise KeyError(f"arena {self.arena.name} has no items named {kind!r}")
+            kinds = np.array([name == kind for name in self.items.names])
+        return self.items.pick_up(self.position, self._alive_of(robots), kinds)
+
+    def drop(self, robots, where: str = "anywhere") -> np.ndarray:
+        """The given robots that are alive and carry an item drop it: in the nest it is
+        delivered (and respawns or is gone, per its kind), elsewhere it lies where the robot
+        stands; ``where="nest"`` drops only the robots in the nest. Returns the ``(N,)`` mask
+        of those that dropped one."""
+        if self.items is None:
+            return np.zeros(self.n, dtype=bool)
+        return self.items.drop(self.position, self._alive_of(robots), self.on_nest(), where)
+
+    def _alive_of(self, robots) -> np.ndarray:
+        a = np.asarray(robots)
+        mask = np.zeros(self.n, dtype=bool)
+        if a.dtype == bool:
+            mask[:] = a.reshape(self.n)
+        else:
+            mask[a.astype(np.int64)] = True
+        return mask & self.alive
+
+    def carrying(self) -> np.ndarray:
+        """``(N,)`` bool: which robots carry an item now."""
+        if self.items is None:
+            return np.zeros(self.n, dtype=bool)
+        return self.items.carried >= 0
+
+    def carried_kind(self) -> np.ndarray:
+        """``(N,)`` int16: the kind (index into ``arena.items``) of each robot's item, -1 none."""
+        if self.items is None:
+            return np.full(self.n, -1, dtype=np.int16)
+        return self.items.carried_kind()
+
+    def ground(self) -> np.ndarray:
+        """``(N, 4)``: the four motor-ground readings at the current poses (runtime.sim.floor)."""
+        items = self.items.on_floor() if self.items is not None else None
+        return ground_readings(self.floor, self.position, self.heading, items)
+
+    def on_nest(self) -> np.ndarray:
+        """``(N,)`` bool: which robots have their centre in the nest."""
+        return np.asarray(self.arena.nest_contains(self.position), dtype=bool)
 
     def fail(self, robots) -> None:
         """Robot failure: the given robots stop for good and go dark (see the module doc)."""

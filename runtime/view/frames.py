@@ -8,7 +8,10 @@ Robots are discs of the foot-bot radius in their LED colour (:mod:`fsmlang.palet
 notch towards their heading. Two LED colours are drawn specially, as in the paper's Fig. 5:
 ``red_yellow`` is a red disc with a yellow ring and ``dashed_magenta`` (the goal founder) a magenta
 disc with a dashed rim. A failed robot is a grey disc with a cross. The formed path
-(``meta.summary.path``) is a dark green polyline from its formation tick on.
+(``meta.summary.path``) is a dark green polyline from its formation tick on. Floor patches lie
+under everything (:mod:`runtime.view.picture`); items on the floor are discs of their radius in
+their kind's colour, a carried item a smaller disc on its robot, gone items are not drawn; the
+legend counts each kind's deliveries.
 
 The same style table (:func:`led_style`) drives the HTML replay (:mod:`runtime.view.replay`), so the
 three views look alike. GIFs need only Pillow; MP4 needs the ``video`` extra (imageio-ffmpeg,
@@ -29,7 +32,15 @@ from fsmlang import palette
 from fsmlang.errors import FsmlangError
 from runtime.sim.arena import FOOTBOT_RADIUS, Arena, ArenaError, load_arena
 from runtime.sim.trace import Trace, TraceError, load_trace
-from runtime.view.picture import TEXT, _font, draw_landmarks, layout, render_arena, world_to_pixel
+from runtime.view.picture import (
+    TEXT,
+    _font,
+    draw_items,
+    draw_landmarks,
+    layout,
+    render_arena,
+    world_to_pixel,
+)
 
 ROBOT_RADIUS = FOOTBOT_RADIUS
 DISC_EDGE = (60, 60, 60)
@@ -133,6 +144,19 @@ def label_transitions(trace: Trace) -> list[tuple[str, str] | None]:
     return out
 
 
+def item_kinds(trace: Trace) -> list[dict]:
+    """The trace's item kinds (``meta.items``): name, radius and RGB each ([] without items)."""
+    out = []
+    for k in trace.meta.get("items") or []:
+        rgb = k.get("rgb")
+        if not (isinstance(rgb, list) and len(rgb) == 3):
+            g = round(255 * float(k.get("grey", 0.0)))
+            rgb = [g, g, g]
+        out.append({"name": str(k.get("name", "?")), "radius": float(k.get("radius", 0.05)),
+                    "rgb": tuple(int(v) for v in rgb)})
+    return out
+
+
 def state_rgb(name: str | None) -> tuple[int, int, int]:
     return UNSEEN_STATE if name is None else palette.rgb(name)
 
@@ -216,6 +240,7 @@ class FrameRenderer:
         self.small = _font(max(11, round(0.13 * self.scale)))
         arena_img = render_arena(self.arena, self.scale, title=" ")
         self.margin, self.band = layout(self.scale)
+        self.item_kinds = item_kinds(self.trace) if self.trace.item_position is not None else []
         self.legend = self._legend_layout(arena_img.width)
         self.background = Image.new("RGB", (arena_img.width, arena_img.height + self.legend.height),
                                     (255, 255, 255))
@@ -242,8 +267,12 @@ class FrameRenderer:
         rows: list[list[tuple[int, float]]] = [[]]
         x = x0
         digits = len(str(self.trace.position.shape[1]))
-        for i, name in enumerate(self.states):
-            w = row_h + d.textlength(f"{name}: {'8' * digits}", font=self.small) + row_h * 0.8
+        most = int(self.trace.item_delivered.max(initial=0)) if self.item_kinds else 0
+        # states, then each item kind's deliveries
+        entries = [f"{name}: {'8' * digits}" for name in self.states] + [
+            f"{k['name']} delivered: {'8' * len(str(most))}" for k in self.item_kinds]
+        for i, text in enumerate(entries):
+            w = row_h + d.textlength(text, font=self.small) + row_h * 0.8
             if rows[-1] and x + w > width - self.margin:
                 rows.append([])
                 x = x0
@@ -256,6 +285,10 @@ class FrameRenderer:
         for k, row in enumerate(self.legend.rows):
             cy = self.arena_height + k * self.legend.row_h + self.legend.row_h / 2
             for i, x in row:
+                if i >= len(self.states):  # an item kind: a disc of its colour
+                    fill = self.item_kinds[i - len(self.states)]["rgb"]
+                    d.ellipse([x + r / 2, cy - r / 2, x + 1.5 * r, cy + r / 2], fill=fill, outline=DISC_EDGE)
+                    continue
                 name = self.state_colours[i]
                 fill = state_rgb(name)
                 d.ellipse([x, cy - r, x + 2 * r, cy + r], fill=fill, outline=DISC_EDGE)
@@ -270,6 +303,13 @@ class FrameRenderer:
             pts = [tuple(p) for p in world_to_pixel(self.arena, self.path, self.scale).tolist()]
             d.line(pts, fill=PATH_COLOUR, width=max(2, round(self.scale / 30)), joint="curve")
             draw_landmarks(img, self.arena, self.scale)
+        has_items = tr.item_position is not None and len(self.item_kinds)
+        if has_items:
+            holder, kind = tr.item_holder[record], tr.item_kind.astype(np.int64)
+            lying = holder == -1
+            draw_items(img, self.arena, tr.item_position[record][lying],
+                       [self.item_kinds[k]["radius"] for k in kind[lying]],
+                       [self.item_kinds[k]["rgb"] for k in kind[lying]], self.scale)
         pos = world_to_pixel(self.arena, tr.position[record], self.scale)
         heading = tr.heading[record]
         alive = tr.alive[record]
@@ -277,6 +317,11 @@ class FrameRenderer:
         order = np.concatenate([np.flatnonzero(~alive), np.flatnonzero(alive)])
         for i in order:
             self._robot(d, pos[i], float(heading[i]), int(led[i]), bool(alive[i]))
+        if has_items:  # a carried item rides on its robot
+            held = holder >= 0
+            draw_items(img, self.arena, tr.item_position[record][held],
+                       [min(self.item_kinds[k]["radius"], 0.45 * ROBOT_RADIUS) for k in kind[held]],
+                       [self.item_kinds[k]["rgb"] for k in kind[held]], self.scale)
         # title band: run, time and tick
         t = tick * self.tick_seconds
         text = f"{run_title(tr)}  |  t = {t:.1f} s, tick {tick}"
@@ -286,8 +331,12 @@ class FrameRenderer:
         for k, row in enumerate(self.legend.rows):
             cy = self.arena_height + k * self.legend.row_h + self.legend.row_h / 2
             for i, x in row:
-                d.text((x + self.legend.row_h * 0.85, cy), f"{self.states[i]}: {counts[i]}",
-                       fill=TEXT, font=self.small, anchor="lm")
+                if i >= len(self.states):
+                    k = i - len(self.states)
+                    label = f"{self.item_kinds[k]['name']} delivered: {int(tr.item_delivered[record, k])}"
+                else:
+                    label = f"{self.states[i]}: {counts[i]}"
+                d.text((x + self.legend.row_h * 0.85, cy), label, fill=TEXT, font=self.small, anchor="lm")
         return img
 
     def _robot(self, d: ImageDraw.ImageDraw, c, heading: float, led: int, alive: bool) -> None:
@@ -384,6 +433,8 @@ def _gif_palette(renderer: FrameRenderer) -> Image.Image:
         add(c)
     for c in palette.LANDMARKS.values():
         add(c)
+    for k in renderer.item_kinds:
+        add(k["rgb"])
     bg = renderer.background.getcolors(1 << 20) or []
     for _, c in sorted(bg, reverse=True)[:160]:
         add(c)

@@ -1,5 +1,9 @@
 """The arena picture: drawn by ``fsmlang arena show``, and under every replay frame.
 
+Floor patches are drawn in their grey (``round(255 * grey)``) or colour, over the nest; the nest
+itself stays light blue (the region ``on_nest`` means; the ground sensor reads its grey, 0.5 by
+default). Items are discs in their kind's colour.
+
 Picture layout: a title band on top, then the arena at ``scale`` px/m with a margin on every
 side; :func:`world_to_pixel` maps metres to pixels (y flipped) for that layout.
 """
@@ -68,14 +72,19 @@ def _disc(draw: ImageDraw.ImageDraw, c, r_px: float, fill, outline=None, width: 
 
 
 def render_arena(arena: Arena, size_px_per_m: float = 100, title: str | None = None) -> Image.Image:
-    """The arena as an RGB picture: walls, obstacles (grey), nest (light blue), start-area
-    outline, light (yellow dot), goal (pink disc, with a faint 30 cm detection ring)."""
+    """The arena as an RGB picture: walls, obstacles (grey), nest (light blue), floor patches
+    (in their grey or colour, in order, over the nest), start-area outline, lights (yellow
+    dots), goal (pink disc, with a faint 30 cm detection ring). Nest, goal and lights only where
+    the arena has them."""
     s = float(size_px_per_m)
     img = Image.new("RGB", image_size(arena, s), OUTSIDE)
     d = ImageDraw.Draw(img)
     corners = [(0, 0), (arena.width, 0), (arena.width, arena.height), (0, arena.height)]
     d.polygon(_poly(arena, corners, s), fill=FLOOR)
-    d.polygon(_poly(arena, arena.nest, s), fill=NEST)
+    if arena.nest is not None:
+        d.polygon(_poly(arena, arena.nest, s), fill=NEST)
+    for patch in arena.floor:
+        d.polygon(_poly(arena, patch.shape.vertices, s), fill=tuple(patch.rgb))
     start = _poly(arena, arena.start, s)
     _dashed(d, start + start[:1], START_EDGE, width=max(1, round(s / 60)), dash=max(3, s / 12))
     for o in arena.obstacles:
@@ -89,13 +98,38 @@ def render_arena(arena: Arena, size_px_per_m: float = 100, title: str | None = N
 
 
 def draw_landmarks(img: Image.Image, arena: Arena, scale: float) -> None:
-    """The light (yellow dot) and the goal (pink disc, faint 30 cm detection ring)."""
+    """The lights (yellow dots) and the goal (pink disc, faint 30 cm detection ring)."""
     d = ImageDraw.Draw(img)
-    light = world_to_pixel(arena, arena.light_position, scale)
-    _disc(d, light, max(3, 0.08 * scale), LIGHT, LIGHT_EDGE, max(1, round(scale / 80)))
-    goal = world_to_pixel(arena, arena.goal, scale)
-    _disc(d, goal, 0.30 * scale, None, (255, 190, 220), 1)
-    _disc(d, goal, max(3, 0.09 * scale), GOAL, None)
+    for (x, y), _ in arena.lights:
+        light = world_to_pixel(arena, (x, y), scale)
+        _disc(d, light, max(3, 0.08 * scale), LIGHT, LIGHT_EDGE, max(1, round(scale / 80)))
+    if arena.goal is not None:
+        goal = world_to_pixel(arena, arena.goal, scale)
+        _disc(d, goal, 0.30 * scale, None, (255, 190, 220), 1)
+        _disc(d, goal, max(3, 0.09 * scale), GOAL, None)
+
+
+ITEM_EDGE = (255, 255, 255)
+
+
+def draw_items(img: Image.Image, arena: Arena, positions, radii, colours, scale: float,
+               outline=ITEM_EDGE) -> None:
+    """Item discs at ``positions`` (m) with ``radii`` (m) in ``colours`` (RGB each), with a thin
+    light rim so a black item shows on a dark floor."""
+    d = ImageDraw.Draw(img)
+    px = world_to_pixel(arena, np.asarray(positions, dtype=np.float64).reshape(-1, 2), scale)
+    for (x, y), r, c in zip(px.tolist(), radii, colours, strict=True):
+        _disc(d, (x, y), max(2.0, float(r) * scale), tuple(c), outline, 1)
+
+
+def draw_item_regions(img: Image.Image, arena: Arena, scale: float) -> None:
+    """Each item kind's region, dashed in its colour."""
+    d = ImageDraw.Draw(img)
+    for kind in arena.items:
+        if kind.region is not None:
+            pts = _poly(arena, kind.region.vertices, scale)
+            colour = tuple(kind.rgb) if sum(kind.rgb) < 600 else (120, 120, 120)
+            _dashed(d, pts + pts[:1], colour, width=max(1, round(scale / 100)), dash=max(3, scale / 16))
 
 
 def _dashed(d: ImageDraw.ImageDraw, pts, fill, width: int = 1, dash: float = 8.0) -> None:
@@ -127,13 +161,29 @@ def draw_path(img: Image.Image, arena: Arena, path: PlannedPath, scale: float, f
 
 def arena_picture(arena: Arena, with_paths: bool = True, scale: float = 100) -> Image.Image:
     """The arena drawn, with the A* path (red) and the geodesic (dashed black) unless not
-    ``with_paths``; the title gives their lengths."""
-    if not with_paths:
-        return render_arena(arena, scale, title=arena.name)
+    ``with_paths`` or the arena has no goal; the title gives their lengths. Items are drawn
+    where a run with seed 1 places them, their regions dashed."""
+    if not with_paths or arena.goal is None:
+        img = render_arena(arena, scale, title=arena.name + ("" if arena.goal is not None
+                                                             else "   (no goal)"))
+        _sample_items(img, arena, scale)
+        return img
     astar, geo = astar_path(arena), geodesic_path(arena)
     title = f"{arena.name}   A* {astar.length:.2f} m (red)   geodesic {geo.length:.2f} m (dashed)"
     img = render_arena(arena, scale, title=title)
     draw_path(img, arena, astar, scale, ASTAR, width=max(2, round(scale / 40)))
     draw_path(img, arena, geo, scale, GEODESIC, width=max(1, round(scale / 60)), dashed=True)
     draw_landmarks(img, arena, scale)  # markers on top of the paths
+    _sample_items(img, arena, scale)
     return img
+
+
+def _sample_items(img: Image.Image, arena: Arena, scale: float) -> None:
+    if not arena.items:
+        return
+    from runtime.sim.items import Items
+
+    items = Items(arena, 0, seed=1)
+    draw_item_regions(img, arena, scale)
+    draw_items(img, arena, items.position, items.radius,
+               [arena.items[k].rgb for k in items.kind], scale)

@@ -5,6 +5,9 @@ time, a stacked area in each state's colour (its most frequent LED in the trace;
 a grey edge, a state sharing its colour with an earlier one is hatched, failed robots are a grey
 band on top); below, the transitions fired per label, counted in time bins. A dashed line marks
 the path's formation tick, if it formed. The title names the behaviour, arena, seed and robots.
+A trace with declared metrics (``meta.metrics``) gets one more panel per metric below (at most
+``MAX_METRIC_PANELS``), its value over time, labelled with its name and last value; the figure
+grows by ``METRIC_PANEL_INCHES`` a panel unless a size is given.
 """
 
 from __future__ import annotations
@@ -25,6 +28,9 @@ from runtime.view.frames import (
 )
 
 WHITE_EDGE = "#8c8c8c"
+MAX_METRIC_PANELS = 8
+METRIC_PANEL_INCHES = 1.4
+METRIC_COLOUR = "#1f3a93"
 LABEL_CYCLE = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
                "#7f7f7f", "#bcbd22", "#17becf"]
 
@@ -99,12 +105,27 @@ def firing_bins(trace: Trace, bins: int | None = None) -> tuple[np.ndarray, np.n
     return edges_t * ts, counts[:, : len(labels)]
 
 
-def state_figure(trace: Trace | str | Path, size: tuple[float, float] = (10.0, 6.0),
+def metric_series(trace: Trace) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """``(seconds (T,), names, values (T, K))`` of the trace's declared metrics (K = 0 without)."""
+    names = list(trace.meta.get("metrics") or [])
+    secs = np.asarray(trace.tick, dtype=np.float64) * float(trace.meta.get("tick_seconds", 0.1))
+    if trace.metrics is None or not names:
+        return secs, [], np.zeros((len(secs), 0))
+    return secs, names, np.asarray(trace.metrics, dtype=np.float64)
+
+
+def state_figure(trace: Trace | str | Path, size: tuple[float, float] | None = None,
                  dpi: float = 100.0, bins: int | None = None, title: str | None = None):
     """The matplotlib ``Figure`` that :func:`plot_states` saves (``fig.axes[0]`` is the state
-    panel, ``fig.axes[1]`` the transitions panel). No pyplot, no global state."""
+    panel, ``fig.axes[1]`` the transitions panel, then one panel per declared metric). No
+    pyplot, no global state. ``size`` (inches): default 10 x 6, taller by
+    ``METRIC_PANEL_INCHES`` per metric panel."""
     Figure, FigureCanvasAgg = _mpl()
     tr = as_trace(trace)
+    m_secs, m_names, m_values = metric_series(tr)
+    m_names = m_names[:MAX_METRIC_PANELS]
+    if size is None:
+        size = (10.0, 6.0 + METRIC_PANEL_INCHES * len(m_names))
     meta = tr.meta
     states = list(meta["states"])
     labels = list(meta.get("labels", []))
@@ -115,10 +136,14 @@ def state_figure(trace: Trace | str | Path, size: tuple[float, float] = (10.0, 6
 
     fig = Figure(figsize=size, dpi=dpi)
     FigureCanvasAgg(fig)
-    gs = fig.add_gridspec(2, 1, height_ratios=[3, 2], hspace=0.12,
-                          left=0.07, right=0.74, top=0.90, bottom=0.09)
+    k = len(m_names)
+    inches = float(size[1])
+    gs = fig.add_gridspec(2 + k, 1, height_ratios=[3, 2] + [1.4] * k, hspace=0.12 if not k else 0.18,
+                          left=0.07, right=0.74, top=1 - 0.6 / inches if k else 0.90,
+                          bottom=0.54 / inches if k else 0.09)
     ax = fig.add_subplot(gs[0])
     bx = fig.add_subplot(gs[1], sharex=ax)
+    mxs = [fig.add_subplot(gs[2 + i], sharex=ax) for i in range(k)]
 
     # -- top: robots per state, stacked -----------------------------------------------------
     seen_colours: dict[tuple, int] = {}
@@ -181,10 +206,24 @@ def state_figure(trace: Trace | str | Path, size: tuple[float, float] = (10.0, 6
                 va="center", color="#777777")
     bx.set_ylim(bottom=0)
     bx.set_ylabel(f"fired per {width_s:.3g} s")
-    bx.set_xlabel("time (s)")
+    # -- below: the declared metrics, one panel each ------------------------------------------
+    for i, (mx, name) in enumerate(zip(mxs, m_names, strict=True)):
+        v = m_values[:, i]
+        mx.plot(m_secs, v, color=METRIC_COLOUR, linewidth=1.4,
+                drawstyle="steps-post" if len(m_secs) < 3 else "default")
+        last = v[np.isfinite(v)]
+        shown = "undefined" if not len(last) else (
+            f"{last[-1]:.0f}" if float(last[-1]).is_integer() else f"{last[-1]:.3g}")
+        mx.text(1.01, 0.5, f"{name}\nlast: {shown}", transform=mx.transAxes, va="center",
+                ha="left", fontsize=9)
+        mx.set_ylabel(name if len(name) <= 12 else name[:11] + "\u2026", fontsize=9)
+        mx.grid(True, alpha=0.3)
+    for a in [bx, *mxs][:-1]:
+        a.tick_params(labelbottom=False)
+    [bx, *mxs][-1].set_xlabel("time (s)")
 
     if path and formation_tick is not None:
-        for a in (ax, bx):
+        for a in (ax, bx, *mxs):
             a.axvline(formation_tick * ts, color="#00552e", linestyle="--", linewidth=1.2)
         ax.annotate("path formed", (formation_tick * ts, n_robots), xytext=(3, -12),
                     textcoords="offset points", color="#00552e", fontsize=9)
@@ -193,6 +232,10 @@ def state_figure(trace: Trace | str | Path, size: tuple[float, float] = (10.0, 6
         s = meta.get("summary") or {}
         outcome = (f"path formed at {formation_tick * ts:.1f} s, {s.get('path_length_m') or 0:.2f} m"
                    if path and formation_tick is not None else "no path formed")
+        if "formed" not in s and "summary" in meta:  # an arena without a goal: no path to form
+            items = s.get("items") or {}
+            outcome = ", ".join(f"{c.get('delivered', 0)} {name} delivered" for name, c in items.items()) \
+                or f"{s.get('ticks', len(secs))} ticks"
         title = (f"{meta.get('behavior', '?')} on {meta.get('arena', '?')}, seed "
                  f"{meta.get('seed', '?')}, {n_robots} robots: {outcome}")
     fig.suptitle(title, fontsize=12, x=0.07, ha="left", y=0.965)
@@ -200,10 +243,11 @@ def state_figure(trace: Trace | str | Path, size: tuple[float, float] = (10.0, 6
 
 
 def plot_states(trace: Trace | str | Path, out_png: str | Path,
-                size: tuple[float, float] = (10.0, 6.0), dpi: float = 100.0,
+                size: tuple[float, float] | None = None, dpi: float = 100.0,
                 bins: int | None = None, title: str | None = None) -> Path:
     """Write the states-and-transitions figure of ``trace`` to ``out_png`` (``size`` inches at
-    ``dpi``: 1000 x 600 px by default). Raises :class:`MissingExtraError` without matplotlib."""
+    ``dpi``: 1000 x 600 px by default, taller with declared metrics). Raises
+    :class:`MissingExtraError` without matplotlib."""
     fig = state_figure(trace, size, dpi, bins, title)
     fig.savefig(out_png, format="png", dpi=dpi)
     return Path(out_png)

@@ -15,6 +15,14 @@
   const TICKS = new Int32Array(bytes(D.ticks).buffer), RECS = new Int32Array(bytes(D.records).buffer);
   const FIRED = new Int32Array(bytes(D.fired_cum).buffer);
   const DEAD = 255;
+  // items (absent from traces without them): per frame positions (mm) and holders
+  const I = D.items, IM = I ? I.count : 0, IK = I ? I.kinds.length : 0;
+  const IPOS = I ? (D.pos_type === "i4" ? new Int32Array(bytes(I.pos).buffer) : new Int16Array(bytes(I.pos).buffer)) : null;
+  const IHOLD = I ? new Int32Array(bytes(I.holder).buffer) : null;
+  const IDELIV = I ? new Int32Array(bytes(I.delivered).buffer) : null;
+  const IKIND = I ? (I.kind_type === "u2" ? new Uint16Array(bytes(I.kind).buffer) : bytes(I.kind)) : null;
+  const MX = D.metrics, MK = MX ? MX.names.length : 0;
+  const MVAL = MX ? new Float64Array(bytes(MX.values).buffer) : null;
 
   // ---------------------------------------------------------------- layout
   const canvas = document.getElementById("view");
@@ -62,7 +70,8 @@
     c.fillStyle = S.outside; c.fillRect(0, 0, off.width, off.height);
     const box = [[0, 0], [A.width, 0], [A.width, A.height], [0, A.height]];
     poly(c, box); c.fillStyle = S.floor; c.fill();
-    poly(c, A.nest); c.fillStyle = S.nest; c.fill();
+    if (A.nest) { poly(c, A.nest); c.fillStyle = S.nest; c.fill(); }
+    for (const p of A.floor || []) { poly(c, p.pts); c.fillStyle = p.fill; c.fill(); }
     poly(c, A.start); c.setLineDash([6 * dpr, 5 * dpr]); c.strokeStyle = S.start_edge;
     c.lineWidth = 1.5 * dpr; c.stroke(); c.setLineDash([]);
     for (const o of A.obstacles) {
@@ -74,10 +83,24 @@
     return off;
   }
   function drawLandmarks(c) {
-    disc(c, X(A.light[0]), Y(A.light[1]), Math.max(3, 0.08 * scale) * dpr, S.light, S.light_edge,
-         Math.max(1, scale / 80) * dpr);
-    disc(c, X(A.goal[0]), Y(A.goal[1]), 0.30 * scale * dpr, null, "#ffbedc", dpr);
-    disc(c, X(A.goal[0]), Y(A.goal[1]), Math.max(3, 0.09 * scale) * dpr, S.goal, null);
+    for (const l of A.lights || (A.light ? [A.light] : [])) {
+      disc(c, X(l[0]), Y(l[1]), Math.max(3, 0.08 * scale) * dpr, S.light, S.light_edge,
+           Math.max(1, scale / 80) * dpr);
+    }
+    if (A.goal) {
+      disc(c, X(A.goal[0]), Y(A.goal[1]), 0.30 * scale * dpr, null, "#ffbedc", dpr);
+      disc(c, X(A.goal[0]), Y(A.goal[1]), Math.max(3, 0.09 * scale) * dpr, S.goal, null);
+    }
+  }
+  function drawItems(f, carried) {
+    for (let j = 0; j < IM; j++) {
+      const h = IHOLD[f * IM + j];
+      if (carried ? h < 0 : h !== -1) continue;
+      const k = I.kinds[IKIND[j]], o = (f * IM + j) * 2;
+      let r = k.radius * scale * dpr;
+      if (carried) r = Math.min(r, 0.45 * S.robot_radius * scale * dpr);
+      disc(ctx, X(IPOS[o] / 1000), Y(IPOS[o + 1] / 1000), Math.max(2 * dpr, r), k.fill, "#ffffff", dpr);
+    }
   }
 
   // ---------------------------------------------------------------- drawing a frame
@@ -134,8 +157,10 @@
       ctx.lineWidth = Math.max(2, scale / 30) * dpr; ctx.stroke(); ctx.globalAlpha = 1;
       drawLandmarks(ctx);
     }
+    if (I) drawItems(f, false);
     for (let i = 0; i < N; i++) if (LED[f * N + i] === DEAD) drawRobot(f, i);
     for (let i = 0; i < N; i++) if (LED[f * N + i] !== DEAD) drawRobot(f, i);
+    if (I) drawItems(f, true);
     // title band
     const t = tick * M.tick_seconds;
     ctx.fillStyle = S.text; ctx.textBaseline = "middle";
@@ -153,6 +178,7 @@
 
   // ---------------------------------------------------------------- side panel
   const stateRows = [], labelRows = [];
+  let itemRows = [], metricRows = [];
   function swatch(colour, name) {
     const s = document.createElement("span");
     s.className = "sw";
@@ -195,8 +221,23 @@
       }
       c2.className = "n"; labelRows.push([tr, c2]);
     });
+    const extra = document.getElementById("extra");
+    function section(title, names) {
+      const h = document.createElement("h2"); h.textContent = title; extra.appendChild(h);
+      const t = document.createElement("table"); extra.appendChild(t);
+      return names.map((name) => {
+        const tr = t.insertRow(); const c1 = tr.insertCell(), c2 = tr.insertCell();
+        c1.textContent = name; c2.className = "n"; return [tr, c2];
+      });
+    }
+    if (I) {
+      itemRows = section("Items", I.kinds.flatMap(k => [k.name + " delivered", k.name + " on the floor", k.name + " carried"]));
+    }
+    if (MX) metricRows = section("Metrics (at this frame)", MX.names);
     const p = document.getElementById("pathinfo");
-    if (D.path.length > 1) {
+    if (!A.goal) {
+      p.textContent = "no goal in this arena"; p.className = "muted";
+    } else if (D.path.length > 1) {
       const len = M.path_length_m === null || M.path_length_m === undefined ? "" : M.path_length_m.toFixed(2) + " m, ";
       p.innerHTML = "";
       const sw = document.createElement("span"); sw.className = "sw";
@@ -221,6 +262,22 @@
     });
     labelRows.forEach(([tr, cell], j) => {
       const v = FIRED[f * L + j]; cell.textContent = v; tr.className = v ? "" : "zero";
+    });
+    if (I) {
+      const floor = new Array(IK).fill(0), held = new Array(IK).fill(0);
+      for (let j = 0; j < IM; j++) {
+        const h = IHOLD[f * IM + j];
+        if (h === -1) floor[IKIND[j]]++; else if (h >= 0) held[IKIND[j]]++;
+      }
+      for (let k = 0; k < IK; k++) {
+        [IDELIV[f * IK + k], floor[k], held[k]].forEach((v, q) => {
+          const [tr, cell] = itemRows[3 * k + q]; cell.textContent = v; tr.className = v ? "" : "zero";
+        });
+      }
+    }
+    metricRows.forEach(([tr, cell], k) => {
+      const v = MVAL[f * MK + k];
+      cell.textContent = Number.isFinite(v) ? (Number.isInteger(v) ? String(v) : v.toFixed(3)) : "\u2013";
     });
   }
 

@@ -7,7 +7,11 @@ array base64-encoded; the arena's geometry comes along. The page draws it on a c
 style of :mod:`runtime.view.frames` (discs in LED colours, ``red_yellow`` red with a yellow ring,
 ``dashed_magenta`` with a dashed rim, the formed path from its formation tick on) with the time,
 the tick and a live count of robots per state, and has play/pause, speed, a scrub slider and
-step buttons (keys: space, left/right arrows, Home/End).
+step buttons (keys: space, left/right arrows, Home/End). Floor patches are drawn under
+everything, every light, the goal and nest where the arena has them; a trace with items shows
+them (on the floor: discs in their kind's colour; carried: a small disc on the robot; gone: not
+drawn; positions quantised like the robots', holders as int32) and counts them per kind in the
+side panel; a trace with declared metrics lists their values at the frame shown.
 
 Runs longer than ``max_frames`` records are subsampled (the page says "showing 1 tick in K").
 ``run.html?frame=N`` opens paused at frame N (reproducible screenshots); ``&speed=S`` sets the
@@ -71,6 +75,7 @@ def replay_data(trace: Trace | str | Path, max_frames: int = 3000) -> dict:
         as_trace,
         formed_path,
         frame_indices,
+        item_kinds,
         label_transitions,
         led_style,
         state_colours,
@@ -108,6 +113,22 @@ def replay_data(trace: Trace | str | Path, max_frames: int = 3000) -> dict:
 
     path, formation_tick = formed_path(tr)
     s = meta.get("summary") or {}
+    items = None
+    kinds = item_kinds(tr)
+    if tr.item_position is not None and kinds:
+        ipos = np.round(np.nan_to_num(tr.item_position[idx].astype(np.float64)) * 1000.0)
+        items = {
+            "kinds": [{"name": k["name"], "radius": k["radius"], "fill": _hex(k["rgb"])} for k in kinds],
+            "count": int(tr.item_kind.shape[0]),
+            "kind": _b64(tr.item_kind, "u1" if len(kinds) < 256 else "<u2"),
+            "kind_type": "u1" if len(kinds) < 256 else "u2",
+            "pos": _b64(ipos, "<" + pos_type),
+            "holder": _b64(tr.item_holder[idx], "<i4"),
+            "delivered": _b64(tr.item_delivered[idx], "<i4"),
+        }
+    metrics = None
+    if tr.metrics is not None and meta.get("metrics"):
+        metrics = {"names": list(meta["metrics"]), "values": _b64(tr.metrics[idx], "<f8")}
     return {
         "format": "fsmlang-replay/1",
         "meta": {
@@ -121,9 +142,12 @@ def replay_data(trace: Trace | str | Path, max_frames: int = 3000) -> dict:
         },
         "arena": {
             "name": arena.name, "width": arena.width, "height": arena.height,
-            "nest": _pts(arena.nest), "start": _pts(arena.start),
+            "nest": None if arena.nest is None else _pts(arena.nest), "start": _pts(arena.start),
             "obstacles": [_pts(o) for o in arena.obstacles],
-            "light": _pts([arena.light_position])[0], "goal": _pts([arena.goal])[0],
+            "light": None if arena.light_position is None else _pts([arena.light_position])[0],
+            "lights": _pts([xy for xy, _ in arena.lights]),
+            "goal": None if arena.goal is None else _pts([arena.goal])[0],
+            "floor": [{"pts": _pts(p.shape.vertices), "fill": _hex(p.rgb)} for p in arena.floor],
         },
         "style": {
             "robot_radius": FOOTBOT_RADIUS,
@@ -150,6 +174,8 @@ def replay_data(trace: Trace | str | Path, max_frames: int = 3000) -> dict:
         "state": _b64(state, "u1"),
         "led": _b64(led, "u1"),
         "fired_cum": _b64(fired_cum, "<i4"),
+        "items": items,
+        "metrics": metrics,
     }
 
 
