@@ -68,6 +68,63 @@ transition wake: Resting -> Exploring
 '''
 
 
+# The constructs of reuse: definitions (with parameters), action blocks, `let ... in`, a block's
+# `let`, `every tick`, `stop`, `priority`; a definition and an action block from a fragment.
+REUSE = '''behavior reuse "definitions, action blocks, every tick and a stop rule"
+
+include "lib/moves.fsm"
+
+param gap = 70cm "how far apart robots keep"
+var count = 0 "visits so far"
+var near = 0 "neighbours this tick"
+
+message Data[1] {
+  hops: u8 @ 0 "place in the chain"
+}
+
+let crowded(d) = received.count(within: d) > 3 "too many neighbours within d"
+let chain = red | blue "the chain's colours"
+let far = if count > 2 then gap
+          else 2 * gap "far enough"
+
+action note(digit) "appends a digit to count" {
+  let shifted = count * 10
+  count = shifted + digit
+}
+
+every tick { near = received.count(where: sender.range < gap) }
+
+stop when let k = count in k > 5 or near > 10
+
+state Exploring initial "looks around" {
+  led red
+  move roam
+  on entry { do note(1); do settle; hops = 0 }
+}
+
+state Resting terminal "done" {
+  led blue
+}
+
+transition tired: Exploring -> Resting priority 2
+  when crowded(gap) and camera.sees(chain, within: far)
+transition busy: Exploring -> Resting
+  when let d = received.distance(hops > 0) in d > gap or d < sqrt(pow(gap, 2))
+'''
+
+MOVES = '''fragment moves "a motion and an action shared by demos"
+
+let roam = diffuse + 0.5 * wander(10deg) "wanders about"
+
+action settle "counts a visit" {
+  count += 1
+}
+'''
+
+PATH_FORMATION = Path(__file__).resolve().parent.parent / "behaviors" / "common" / "path_formation.fsm"
+SUBGOAL = PATH_FORMATION.parent.parent / "subgoal.fsm"
+
+
 def uri(path: Path) -> str:
     return from_fs_path(str(path))
 
@@ -83,6 +140,12 @@ def utf16(text: str, line: int, word: str, nth: int = 0) -> lsp.Position:
 
 def line_of(text: str, needle: str) -> int:
     return next(i for i, row in enumerate(text.split("\n")) if needle in row)
+
+
+def line_of_column(text: str, needle: str) -> int:
+    """The UTF-16 column just after the first ``needle`` (on the line ``line_of`` finds)."""
+    row = text.split("\n")[line_of(text, needle)]
+    return len(row[: row.index(needle) + len(needle)].encode("utf-16-le")) // 2
 
 
 class Session:
@@ -206,6 +269,9 @@ def lsp_session(tmp_path_factory):
         (folder / "lib").mkdir(parents=True)
         (folder / "main.fsm").write_text(MAIN, encoding="utf-8")
         (folder / "lib" / "parts.fsm").write_text(PARTS, encoding="utf-8")
+    (root / "reuse" / "lib").mkdir(parents=True)
+    (root / "reuse" / "main.fsm").write_text(REUSE, encoding="utf-8")
+    (root / "reuse" / "lib" / "moves.fsm").write_text(MOVES, encoding="utf-8")
     loop = asyncio.new_event_loop()
     thread = threading.Thread(target=loop.run_forever, daemon=True)
     thread.start()
@@ -448,6 +514,202 @@ async def test_formatting(session: Session, root: Path):
     (edit,) = await session.formatting(u)
     assert edit.new_text == format_text(messy) and "param gap = 70cm" in edit.new_text
     assert edit.range.start == lsp.Position(line=0, character=0)
+
+
+# ---- definitions, action blocks, `let`, `every tick`, `stop` ----------------------------------
+
+
+@session_test
+async def test_hover_on_the_reuse_constructs(session: Session, root: Path):
+    main = root.parent / "reuse" / "main.fsm"
+    u = session.open(main)
+    assert await session.diagnostics(u, 1) == []
+    tired = line_of(REUSE, "when crowded")
+
+    # A definition, at a use: its formula as written (without its doc string) and its doc.
+    hover = await session.hover(u, utf16(REUSE, tired, "crowded"))
+    text = hover.contents.value
+    assert "```fsm\nlet crowded(d) = received.count(within: d) > 3\n```" in text
+    assert "definition" in text and "too many neighbours within d" in text and "main.fsm:13" in text
+    assert hover.range.start == utf16(REUSE, tired, "crowded")
+    text = (await session.hover(u, utf16(REUSE, tired, "far"))).contents.value  # over two lines
+    assert "let far = if count > 2 then gap\n          else 2 * gap\n```" in text and "far enough" in text
+    text = (await session.hover(u, utf16(REUSE, tired, "chain"))).contents.value
+    assert "let chain = red | blue" in text
+    # Its parameter, in its body.
+    crowded = line_of(REUSE, "let crowded")
+    text = (await session.hover(u, utf16(REUSE, crowded, "d)", 1))).contents.value
+    assert "parameter `d` of definition `crowded`" in text
+    # A definition from the included fragment.
+    text = (await session.hover(u, utf16(REUSE, line_of(REUSE, "move roam"), "roam"))).contents.value
+    assert "let roam = diffuse + 0.5 * wander(10deg)" in text and "wanders about" in text and "moves.fsm:3" in text
+
+    # An action block, at `do`: its signature, actions and doc; `do` itself.
+    entry = line_of(REUSE, "do note(1)")
+    text = (await session.hover(u, utf16(REUSE, entry, "note"))).contents.value
+    assert "action note(digit) {\n  let shifted = count * 10\n  count = shifted + digit\n}" in text
+    assert "action block" in text and "appends a digit to count" in text
+    text = (await session.hover(u, utf16(REUSE, entry, "settle"))).contents.value
+    assert "action settle { count += 1 }" in text and "counts a visit" in text and "moves.fsm:5" in text
+    assert "run the actions of the action block" in (await session.hover(u, utf16(REUSE, entry, "do"))).contents.value
+
+    # Names a `let` binds, and an action block's parameter.
+    use = line_of(REUSE, "count = shifted + digit")
+    text = (await session.hover(u, utf16(REUSE, use, "shifted"))).contents.value
+    assert "let shifted = count * 10" in text and "rest of the block" in text
+    text = (await session.hover(u, utf16(REUSE, use, "digit"))).contents.value
+    assert "action note(digit)" in text and "parameter `digit` of action block `note`" in text
+    stop = line_of(REUSE, "stop when")
+    text = (await session.hover(u, utf16(REUSE, stop, "k", 1))).contents.value
+    assert "let k = count" in text and "let ... in" in text
+    assert "names for values computed once" in (await session.hover(u, utf16(REUSE, stop, "let"))).contents.value
+
+    # The file's `every tick`, its `stop` rule, a priority; the new primitives.
+    text = (await session.hover(u, utf16(REUSE, line_of(REUSE, "every tick {"), "every"))).contents.value
+    assert "every tick" in text and "whatever its state" in text
+    text = (await session.hover(u, utf16(REUSE, stop, "stop"))).contents.value
+    assert "stop when let k = count in k > 5 or near > 10" in text and "every robot" in text
+    text = (await session.hover(u, utf16(REUSE, line_of(REUSE, "transition tired"), "priority"))).contents.value
+    assert "higher priority first" in text
+    text = (await session.hover(u, utf16(REUSE, line_of(REUSE, "every tick {"), "range"))).contents.value
+    assert "sender.range() -> length" in text and "the sender's range" in text
+    busy = line_of(REUSE, "let d = received.distance")
+    text = (await session.hover(u, utf16(REUSE, busy, "sqrt"))).contents.value
+    assert "sqrt(x: quantity)" in text and "square root" in text
+
+
+@session_test
+async def test_definitions_and_references_of_the_reuse_constructs(session: Session, root: Path):
+    main, moves = root.parent / "reuse" / "main.fsm", root.parent / "reuse" / "lib" / "moves.fsm"
+    u = session.open(main)
+    tired, crowded = line_of(REUSE, "when crowded"), line_of(REUSE, "let crowded")
+    (loc,) = await session.definition(u, utf16(REUSE, tired, "crowded"))
+    assert loc.uri == u and loc.range.start == utf16(REUSE, crowded, "crowded")
+    (loc,) = await session.definition(u, utf16(REUSE, tired, "far"))
+    assert loc.range.start == utf16(REUSE, line_of(REUSE, "let far"), "far")
+    # A parameter in its definition's body, a `let` in a block, a `let ... in` binding.
+    (loc,) = await session.definition(u, utf16(REUSE, crowded, "d)", 1))
+    assert loc.uri == u and loc.range.start == utf16(REUSE, crowded, "d)")
+    use = line_of(REUSE, "count = shifted + digit")
+    (loc,) = await session.definition(u, utf16(REUSE, use, "shifted"))
+    assert loc.range.start == utf16(REUSE, line_of(REUSE, "let shifted"), "shifted")
+    (loc,) = await session.definition(u, utf16(REUSE, use, "digit"))
+    assert loc.range.start == utf16(REUSE, line_of(REUSE, "action note"), "digit")
+    busy = line_of(REUSE, "let d = received.distance")
+    (loc,) = await session.definition(u, utf16(REUSE, busy, "d <"))
+    assert loc.range.start == utf16(REUSE, busy, "d =")
+    # Across the include: an action block run by `do`, a definition.
+    entry = line_of(REUSE, "do note(1)")
+    (loc,) = await session.definition(u, utf16(REUSE, entry, "settle"))
+    assert loc.uri == uri(moves) and loc.range.start == utf16(MOVES, line_of(MOVES, "action settle"), "settle")
+    (loc,) = await session.definition(u, utf16(REUSE, entry, "note"))
+    assert loc.uri == u and loc.range.start == utf16(REUSE, line_of(REUSE, "action note"), "note")
+    (loc,) = await session.definition(u, utf16(REUSE, line_of(REUSE, "move roam"), "roam"))
+    assert loc.uri == uri(moves) and loc.range.start == utf16(MOVES, line_of(MOVES, "let roam"), "roam")
+
+    refs = await session.references(u, utf16(REUSE, crowded, "crowded"))
+    assert sorted((r.range.start.line, r.range.start.character) for r in refs) == sorted(
+        [(crowded, utf16(REUSE, crowded, "crowded").character), (tired, utf16(REUSE, tired, "crowded").character)])
+    refs = await session.references(u, utf16(REUSE, busy, "d"))  # the binding and its two uses
+    assert sorted(r.range.start for r in refs) == sorted(
+        [utf16(REUSE, busy, "d ="), utf16(REUSE, busy, "d >"), utf16(REUSE, busy, "d <")])
+    refs = await session.references(u, utf16(REUSE, line_of(REUSE, "action note"), "digit"))
+    assert sorted(r.range.start.line for r in refs) == [line_of(REUSE, "action note"), use]
+    # From the fragment: the action block and the behaviour's `do` that runs it.
+    m = session.open(moves)
+    refs = await session.references(m, utf16(MOVES, line_of(MOVES, "action settle"), "settle"))
+    assert sorted((r.uri, r.range.start.line) for r in refs) == sorted(
+        [(m, line_of(MOVES, "action settle")), (u, entry)])
+    (loc,) = await session.definition(m, utf16(MOVES, line_of(MOVES, "count += 1"), "count"))
+    assert loc.uri == u and loc.range.start.line == line_of(REUSE, "var count")
+
+
+@session_test
+async def test_completion_of_the_reuse_constructs(session: Session, root: Path):
+    main = root.parent / "reuse" / "main.fsm"
+    u = session.open(main)
+    move = line_of(REUSE, "move roam")
+    items = await session.completion(u, lsp.Position(line=move, character=len("  move ")))
+    assert {"crowded", "chain", "far", "roam", "gap", "camera.sees"} <= set(items)
+    assert items["crowded"].insert_text == "crowded(${1:d})" and items["crowded"].detail == "let crowded(d)"
+    assert items["crowded"].documentation.value == "too many neighbours within d"
+    assert items["roam"].kind == lsp.CompletionItemKind.Value
+    assert not {"shifted", "digit", "d", "k", "note", "settle"} & set(items)  # not visible here
+    assert {"let", "action", "do", "every", "stop", "never", "priority", "in"} <= set(items)
+    # Inside an action block: its parameter and the `let` before; in a `let ... in`, its name.
+    use = line_of(REUSE, "count = shifted + digit")
+    items = await session.completion(u, lsp.Position(line=use, character=len("  count = ")))
+    assert {"shifted", "digit", "count", "crowded"} <= set(items)
+    assert items["digit"].kind == lsp.CompletionItemKind.Variable
+    stop = line_of(REUSE, "stop when")
+    items = await session.completion(u, lsp.Position(line=stop, character=len("stop when let k = count in ")))
+    assert "k" in items and "shifted" not in items
+
+    # After `do`: the action blocks, this file's and the fragment's.
+    entry = line_of(REUSE, "do note(1)")
+    typing = REUSE.replace("  on entry { do note(1); do settle; hops = 0 }", "  on entry { do ")
+    session.change(u, typing)
+    items = await session.completion(u, lsp.Position(line=entry, character=len("  on entry { do ")))
+    assert set(items) == {"note", "settle"}
+    assert items["note"].insert_text == "note(${1:digit})" and items["note"].kind == lsp.CompletionItemKind.Method
+    assert items["settle"].detail == "action settle" and items["settle"].documentation.value == "counts a visit"
+    typing = REUSE + "every \nstop \n"
+    session.change(u, typing)
+    last = len(typing.split("\n")) - 1
+    items = await session.completion(u, lsp.Position(line=last - 2, character=len("every ")))
+    assert set(items) == {"tick"}
+    items = await session.completion(u, lsp.Position(line=last - 1, character=len("stop ")))
+    assert set(items) == {"when", "never"}
+    typing = REUSE.replace("sender.range < gap", "sender.")
+    session.change(u, typing)
+    items = await session.completion(u, lsp.Position(line=line_of(typing, "sender."),
+                                                     character=line_of_column(typing, "sender.")))
+    assert set(items) == {"range", "bearing"} and items["range"].detail == "sender.range() -> length"
+
+
+@session_test
+async def test_document_symbols_of_the_reuse_constructs(session: Session, root: Path):
+    u = session.open(root.parent / "reuse" / "main.fsm")
+    symbols = await session.symbols(u)
+    by_name = {s.name: s for s in symbols}
+    crowded, note = by_name["crowded"], by_name["note"]
+    assert crowded.kind == lsp.SymbolKind.Function and crowded.detail == "(d) too many neighbours within d"
+    assert [c.name for c in crowded.children] == ["d"]
+    assert crowded.selection_range.start == utf16(REUSE, line_of(REUSE, "let crowded"), "crowded")
+    assert by_name["far"].kind == lsp.SymbolKind.Function and by_name["far"].range.end.line == line_of(REUSE, "else 2")
+    assert note.kind == lsp.SymbolKind.Method and [c.name for c in note.children] == ["digit"]
+    assert note.range.end.line == line_of(REUSE, "count = shifted") + 1  # the closing brace
+    every = by_name["every tick"]
+    assert every.kind == lsp.SymbolKind.Event and every.range.start.line == line_of(REUSE, "every tick {")
+    stop = by_name["stop when"]
+    assert stop.detail == "let k = count in k > 5 or near > 10"
+    assert by_name["tired: Exploring -> Resting"].detail == "Exploring -> Resting priority 2"
+    assert not {"shifted", "digit", "d", "k"} & set(by_name)  # names bound inside: not in the outline
+    order = [s.name for s in symbols]
+    assert order.index("crowded") < order.index("note") < order.index("every tick") < order.index("Exploring")
+
+
+@session_test
+async def test_the_shipped_path_formation_fragment(session: Session, root: Path):
+    """behaviors/common/path_formation.fsm: its definitions and action blocks, and an action
+    block that the behaviour including it declares."""
+    text = PATH_FORMATION.read_text(encoding="utf-8")
+    session.open(SUBGOAL)  # an including behaviour the server knows of (outside the workspace root)
+    u = session.open(PATH_FORMATION)
+    use = next(i for i, row in enumerate(text.split("\n")) if "path_robots" in row and "let path_robots" not in row)
+    text_of_hover = (await session.hover(u, utf16(text, use, "path_robots"))).contents.value
+    assert "let path_robots = " in text_of_hover and "definition" in text_of_hover
+    (loc,) = await session.definition(u, utf16(text, use, "path_robots"))
+    assert loc.uri == u and loc.range.start == utf16(text, line_of(text, "let path_robots"), "path_robots")
+    run = line_of(text, "  do watch_stall")
+    (loc,) = await session.definition(u, utf16(text, run, "watch_stall"))
+    assert loc.range.start == utf16(text, line_of(text, "action watch_stall"), "watch_stall")
+    hover = (await session.hover(u, utf16(text, run, "watch_stall"))).contents.value
+    assert "action watch_stall {" in hover and "action block" in hover
+    found = await session.definition(u, utf16(text, line_of(text, "do begin_trip"), "begin_trip"))
+    assert uri(SUBGOAL) in {loc.uri for loc in found}
+    names = {s.name for s in await session.symbols(u)}
+    assert {"path_robots", "watch_stall", "Exploring"} <= names
 
 
 # ---- without pygls ----------------------------------------------------------------------------

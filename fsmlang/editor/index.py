@@ -7,6 +7,12 @@ author types. A ``Project`` ties the files that see each other's names together:
 everything it includes, and for a fragment also the behaviours that include it (a fragment reads
 names that its includers declare).
 
+Names bound inside a declaration (a definition's or an action block's parameters, ``let ... in``
+bindings, a block's ``let``) are resolved as the index is built: their uses point at their
+binding (``Use.local``), and each binding knows where it is visible (``Symbol.visible``). Names
+declared at the top level (parameters, variables, fields, definitions, action blocks, states)
+are resolved when asked, across the files that see each other.
+
 Positions are the parser's: 1-based lines and columns, counted in characters; ``fsmlang.editor
 .server`` converts them to LSP positions.
 """
@@ -26,40 +32,56 @@ from fsmlang.editor import vocabulary
 from fsmlang.parser import parse
 
 # Kinds of declared names, and which of them a use of each kind may mean.
-VALUE_KINDS = ("param", "var", "field", "member")
+VALUE_KINDS = ("param", "var", "field", "member", "definition")
+LOCAL_KINDS = ("formal", "local")  # bound inside a declaration; a use of one names it (Use.local)
 USE_KINDS = {
     "state": ("state",),
     "value": VALUE_KINDS + ("message",),
+    "call": ("definition",),  # f(x): a definition with parameters, else the primitive
+    "do": ("action",),
     "assign": ("var", "field"),
     "field": ("field",),
     "include": ("file",),
 }
+# Uses looked up in tables, not among declarations: references are the uses of the same name.
+TABLE_KINDS = ("primitive", "colour", "keyword", "type", "word")
 MAX_WORKSPACE_FILES = 500  # .fsm files scanned for the behaviours that include a fragment
 
 
 @dataclass(frozen=True)
 class Symbol:
-    """A declaration: a state, transition, parameter, variable, message, field or enum member."""
+    """A declaration: a state, transition, parameter, variable, message, field, enum member,
+    definition (file-level ``let``) or action block; a name bound inside one (``formal``: a
+    parameter of a definition or action block; ``local``: a ``let ... in`` binding or a block's
+    ``let``); or the file's ``every tick`` block or ``stop`` rule (named ``every tick``,
+    ``stop when``, ``stop never``: for the outline and hover, no use names them)."""
 
     name: str
-    kind: str  # state | transition | param | var | message | field | member
+    kind: str  # state | transition | param | var | message | field | member | definition | action
+    #            | formal | local | every | stop
     span: s.Span  # the name
-    decl: object  # the syntax node that declares it
+    decl: object  # the syntax node that declares it (for a formal: its definition or action block)
     path: Path  # the file, resolved
     extent: s.Span | None = None  # the whole declaration (for document symbols)
+    visible: s.Span | None = None  # for a formal or local: where its name may be used
 
 
 @dataclass(frozen=True)
 class Use:
     """A name where it is read: ``kind`` says what it may mean (see ``USE_KINDS``); ``primitive``,
-    ``colour``, ``keyword`` and ``type`` are looked up in the catalogue's tables instead."""
+    ``colour``, ``keyword``, ``type`` and ``word`` (a keyword of the language: ``let``, ``do``
+    ...) are looked up in tables instead. A name bound by a ``let`` or a parameter of the
+    definition or action block around it has ``local``: that binding."""
 
     name: str
-    kind: str  # state | value | assign | field | include | primitive | keyword | colour | type
+    kind: str  # state | value | call | do | assign | field | include | primitive | keyword | colour
+    #            | type | word
     span: s.Span
     path: Path
-    callee: str = ""  # for a keyword argument: the primitive it belongs to
+    callee: str = ""  # for a keyword argument: the primitive it belongs to; for a word: where it
+    #                   stands (definition | expression | block for `let`)
     target: Path | None = None  # for an include: the file
+    local: Symbol | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass
@@ -149,11 +171,18 @@ class _Indexer:
             self.declaration(decl)
         return self.index
 
-    def symbol(self, name, kind, span, decl, extent=None) -> None:
-        self.index.symbols.append(Symbol(name, kind, span, decl, self.path, extent))
+    def symbol(self, name, kind, span, decl, extent=None, visible=None) -> Symbol:
+        sym = Symbol(name, kind, span, decl, self.path, extent, visible)
+        self.index.symbols.append(sym)
+        return sym
 
     def use(self, name, kind, span, **extra) -> None:
         self.index.uses.append(Use(name, kind, span, self.path, **extra))
+
+    def word(self, word: str, at: s.Span | None, where: str = "") -> None:
+        """The keyword ``word`` of the language at the start of ``at`` (for hover)."""
+        if at is not None:
+            self.use(word, "word", _span_from(at, len(word)), callee=where)
 
     def find(self, word: str, within: s.Span, after: int = 0) -> s.Span | None:
         """The span of ``word`` (a whole word) in ``within``, from its ``after``-th character."""
@@ -166,6 +195,18 @@ class _Indexer:
             m = re.compile(rf"(?<![\w.]){re.escape(word)}(?!\w)").search(line, start, stop)
             if m:
                 return s.Span(within.path, number, m.start() + 1, number, m.end() + 1)
+        return None
+
+    def find_before(self, word: str, before: s.Span) -> s.Span | None:
+        """The span of the last whole ``word`` before ``before`` (on its line or the ones above)."""
+        pattern = re.compile(rf"(?<![\w.]){re.escape(word)}(?!\w)")
+        for number in range(min(before.line, len(self.lines)), 0, -1):
+            line = self.lines[number - 1]
+            stop = before.column - 1 if number == before.line else len(line)
+            found = list(pattern.finditer(line, 0, stop))
+            if found:
+                m = found[-1]
+                return s.Span(before.path, number, m.start() + 1, number, m.end() + 1)
         return None
 
     def declaration(self, d) -> None:
@@ -201,62 +242,129 @@ class _Indexer:
             for expr, _ in d.moves:
                 self.expr(expr)
             for hook in d.hooks:
-                self.actions(hook.actions)
+                self.actions(hook.actions, {}, _end(hook.span))
         elif isinstance(d, s.TransitionDecl):
             self.symbol(d.label, "transition", d.label_span, d, d.span)
             for name, span in d.sources:
                 self.use(name, "state", span)
             self.use(d.target, "state", d.target_span)
+            if d.priority_span is not None:
+                self.word("priority", self.find_before("priority", d.priority_span))
             if d.guard is not None:
                 self.expr(d.guard)
-            self.actions(d.actions)
+            self.actions(d.actions, {}, _end(d.span))
+        elif isinstance(d, s.Definition):
+            self.word("let", d.span, "definition")
+            self.symbol(d.name, "definition", d.name_span, d, d.span)
+            self.expr(d.value, scope=self.formals(d, d.value.span))
+        elif isinstance(d, s.ActionBlock):
+            self.word("action", d.span)
+            self.symbol(d.name, "action", d.name_span, d, d.span)
+            self.actions(d.actions, self.formals(d, d.span), _end(d.span))
+        elif isinstance(d, s.EveryTick):
+            span = s.Span(d.span.path, d.span.line, d.span.column, d.hook_span.end_line, d.hook_span.end_column)
+            self.symbol(f"every {d.hook}", "every", span, d, d.span)
+            self.actions(d.actions, {}, _end(d.span))
+        elif isinstance(d, s.Stop):
+            rule = "when" if d.condition is not None else "never"
+            second = self.find(rule, d.span, after=len("stop"))
+            span = s.Span(d.span.path, d.span.line, d.span.column, second.end_line, second.end_column) \
+                if second is not None else _span_from(d.span, len("stop"))
+            self.symbol(f"stop {rule}", "stop", span, d, d.span)
+            if d.condition is not None:
+                self.expr(d.condition)
+
+    def formals(self, d, visible: s.Span) -> dict[str, Symbol]:
+        """Symbols for the parameters of a definition or an action block: its scope."""
+        return {name: self.symbol(name, "formal", span, d, span, visible) for name, span in d.formals or ()}
 
     def find_string(self, span: s.Span) -> s.Span | None:
         line = self.lines[span.line - 1] if span.line <= len(self.lines) else ""
         m = re.compile(r'"(?:[^"\\\n]|\\.)*"').search(line, span.column - 1)
         return s.Span(span.path, span.line, m.start() + 1, span.line, m.end() + 1) if m else None
 
-    def actions(self, actions) -> None:
+    def actions(self, actions, scope: dict[str, Symbol], end: tuple[int, int]) -> None:
+        """A block's actions; ``scope``: the names bound around it; ``end``: where the block ends
+        (a ``let`` in it is visible from after it to there)."""
         for a in actions:
             if isinstance(a, s.Assign):
                 self.use(a.target, "assign", a.target_span)
-                self.expr(a.value)
+                self.expr(a.value, scope=scope)
             elif isinstance(a, s.If):
-                self.expr(a.condition)
-                self.actions(a.then)
-                self.actions(a.otherwise)
+                self.expr(a.condition, scope=scope)
+                then_end = _start(a.otherwise[0].span) if a.otherwise else _end(a.span)
+                self.actions(a.then, scope, then_end)
+                self.actions(a.otherwise, scope, _end(a.span))
+            elif isinstance(a, s.LetAction):
+                self.word("let", a.span, "block")
+                self.expr(a.value, scope=scope)
+                visible = _between(a.span.path, _end(a.span), end)
+                sym = self.symbol(a.name, "local", a.name_span, a, a.span, visible)
+                scope = {**scope, a.name: sym}
+            elif isinstance(a, s.Do):
+                self.word("do", a.span)
+                self.use(a.name, "do", a.name_span)
+                for value, colour in self.arguments(a.name, None, a.args or ()):
+                    self.expr(value, colour, scope)
 
-    def expr(self, e, colour: bool = False) -> None:
-        stack = [(e, colour)]
+    def arguments(self, callee: str, spec, args) -> list:
+        """Uses of the arguments' keywords; their values, each with whether it is a colour."""
+        out = []
+        positional = [a for a in args if a.keyword is None]
+        for arg in args:
+            if arg.keyword is not None:
+                span = _span_from(arg.span, len(arg.keyword))
+                self.use(arg.keyword, "keyword", span, callee=callee)
+            arg_spec = None
+            if spec is not None:
+                named = [a for a in spec.args if a.name == arg.keyword]
+                position = positional.index(arg) if arg.keyword is None else -1
+                arg_spec = named[0] if named else spec.args[position] if 0 <= position < len(spec.args) else None
+            out.append((arg.value, arg_spec is not None and arg_spec.type == "target"))
+        return out
+
+    def expr(self, e, colour: bool = False, scope: dict[str, Symbol] | None = None) -> None:
+        stack = [(e, colour, scope or {})]
         while stack:  # no recursion: expressions may nest 200 deep
-            e, colour = stack.pop()
+            e, colour, scope = stack.pop()
             if isinstance(e, s.Name):
-                self.name(e, colour)
+                self.name(e, colour, scope)
             elif isinstance(e, s.Call):
-                self.name(e.callee, False, call=True)
+                self.name(e.callee, False, scope, call=True)
                 callee = e.callee.dotted
                 spec = catalogue.PRIMITIVES.get(callee)
-                for arg in e.args:
-                    if arg.keyword is not None:
-                        span = s.Span(arg.span.path, arg.span.line, arg.span.column, arg.span.line,
-                                      arg.span.column + len(arg.keyword))
-                        self.use(arg.keyword, "keyword", span, callee=callee)
-                    arg_spec = None
-                    if spec is not None:
-                        named = [a for a in spec.args if a.name == arg.keyword]
-                        position = [a for a in e.args if a.keyword is None].index(arg) if arg.keyword is None else -1
-                        arg_spec = named[0] if named else spec.args[position] if 0 <= position < len(spec.args) else None
-                    stack.append((arg.value, arg_spec is not None and arg_spec.type == "target"))
+                values = self.arguments(callee, spec, e.args)
+                stack.extend((value, c, scope) for value, c in reversed(values))
             elif isinstance(e, s.Unary):
-                stack.append((e.operand, colour))
+                stack.append((e.operand, colour, scope))
             elif isinstance(e, s.Binary):
-                stack.extend([(e.right, colour), (e.left, colour)])
+                stack.extend([(e.right, colour, scope), (e.left, colour, scope)])
             elif isinstance(e, s.Conditional):
-                stack.extend([(e.otherwise, colour), (e.then, colour), (e.condition, False)])
+                stack.extend([(e.otherwise, colour, scope), (e.then, colour, scope), (e.condition, False, scope)])
+            elif isinstance(e, s.Let):
+                self.word("let", e.span, "expression")
+                if e.bindings:
+                    last = e.bindings[-1].value.span
+                    self.word("in", self.find("in", _between(last.path, _end(last), _start(e.body.span))),
+                              "expression")
+                later = []
+                for b in e.bindings:  # each binding sees the ones before it
+                    later.append((b.value, False, scope))
+                    visible = _between(e.span.path, _end(b.value.span), _end(e.span))
+                    sym = self.symbol(b.name, "local", b.name_span, b,
+                                      _between(e.span.path, _start(b.name_span), _end(b.value.span)), visible)
+                    scope = {**scope, b.name: sym}
+                later.append((e.body, colour, scope))
+                stack.extend(reversed(later))
 
-    def name(self, e: s.Name, colour: bool, call: bool = False) -> None:
+    def name(self, e: s.Name, colour: bool, scope: dict[str, Symbol], call: bool = False) -> None:
         dotted = e.dotted
-        if dotted in catalogue.PRIMITIVES:
+        local = scope.get(dotted) if len(e.parts) == 1 and not call else None
+        if local is not None:
+            self.use(dotted, "value", e.span, local=local)
+        elif call and len(e.parts) == 1:
+            self.use(dotted, "call", e.span)  # a definition, else the primitive (hover says which)
+        elif dotted in catalogue.PRIMITIVES and (len(e.parts) > 1 or catalogue.reserved(dotted) or call):
             self.use(dotted, "primitive", e.span)
         elif call:
             self.use(dotted, "primitive", e.span)  # an unknown primitive: hover says so
@@ -269,7 +377,28 @@ class _Indexer:
         elif dotted in palette.TARGET_INDEX:
             self.use(dotted, "colour", e.span)
         else:
-            self.use(dotted, "value", e.span)
+            self.use(dotted, "value", e.span)  # a declared name (or a primitive's, used bare)
+
+
+def _start(sp: s.Span) -> tuple[int, int]:
+    return sp.line, sp.column
+
+
+def _end(sp: s.Span) -> tuple[int, int]:
+    return sp.end_line, sp.end_column
+
+
+def _between(path: str, start: tuple[int, int], end: tuple[int, int]) -> s.Span:
+    return s.Span(path, start[0], start[1], end[0], end[1])
+
+
+def _span_from(sp: s.Span, width: int) -> s.Span:
+    """The first ``width`` characters of ``sp`` (a keyword at its start)."""
+    return s.Span(sp.path, sp.line, sp.column, sp.line, sp.column + width)
+
+
+def _covers(sp: s.Span | None, line: int, column: int) -> bool:
+    return sp is not None and (sp.line, sp.column) <= (line, column) <= (sp.end_line, sp.end_column)
 
 
 # ---- the files that see each other ----------------------------------------------------------
@@ -377,6 +506,8 @@ class Project:
         return self._declarations(path, item)
 
     def _declarations(self, path: Path, use: Use) -> list[Symbol]:
+        if use.local is not None:
+            return [use.local]
         kinds = USE_KINDS.get(use.kind)
         if kinds is None:
             return []
@@ -391,11 +522,20 @@ class Project:
         if isinstance(item, Use) and item.kind == "include":
             target = item.target
             return [u for f in self.scope(path) for u in f.uses if u.kind == "include" and u.target == target]
-        if isinstance(item, Use) and item.kind in ("primitive", "colour", "keyword", "type"):
+        if isinstance(item, Use) and item.kind in TABLE_KINDS:
             return [u for f in self.scope(path) for u in f.uses if u.kind == item.kind and u.name == item.name]
         targets = [item] if isinstance(item, Symbol) else self._declarations(path, item)
         if not targets:
+            if isinstance(item, Use) and item.kind == "call":  # a primitive's calls
+                return [u for f in self.scope(path) for u in f.uses
+                        if u.kind in ("call", "primitive") and u.name == item.name
+                        and not (u.kind == "call" and self._declarations(path, u))]
             return []
+        if targets[0].kind in LOCAL_KINDS:  # a name bound in one declaration: its uses there
+            target = targets[0]
+            uses = [u for f in self.scope(target.path) if f.path == target.path for u in f.uses
+                    if u.local is not None and _same(u.local, target)]
+            return ([target] if declaration else []) + uses
         kinds = {t.kind for t in targets}
         name = targets[0].name
         scope = self.scope(targets[0].path)
@@ -431,9 +571,11 @@ class Project:
                 if head is not None:
                     text += f"\n\n{head.kind} `{head.name}`" + (f": {head.doc}" if head.doc else "")
                 return text, item.span
+            if item.kind == "word":
+                return _word_text(item.name, item.callee), item.span
             targets = self._declarations(path, item)
             if not targets:
-                if item.kind == "value" and item.name in catalogue.PRIMITIVES:
+                if item.kind == "call" or (item.kind == "value" and item.name in catalogue.PRIMITIVES):
                     return _primitive_text(item.name), item.span
                 return None
             return "\n\n---\n\n".join(dict.fromkeys(self._symbol_text(t) for t in targets)), item.span
@@ -448,8 +590,12 @@ class Project:
     def _symbol_text(self, sym: Symbol) -> str:
         d = sym.decl
         where = f"\n\n*{sym.path.name}:{sym.span.line}*"
+        # The text the symbol's spans are in: the file's current one (indexed, or less its broken
+        # lines), unless the index is the last one that parsed.
         known = self.files.get(sym.path)
-        text = known.text if known else ""
+        text = known.text if known is not None and known.stale else self.read(sym.path)
+        if text is None:
+            text = known.text if known is not None else ""
         if sym.kind == "param":
             typ, default = _param_type(self, sym)
             unit = _unit_of(d.value, typ)
@@ -481,8 +627,41 @@ class Project:
             return head + (f"\n{d.doc}" if d.doc else "") + where
         if sym.kind == "transition":
             sources = ", ".join(n for n, _ in d.sources)
-            head = f"```fsm\ntransition {d.label}: {sources} -> {d.target}\n```"
+            priority = f" priority {d.priority}" if d.priority is not None else ""
+            head = f"```fsm\ntransition {d.label}: {sources} -> {d.target}{priority}\n```"
             return head + (f"\n{d.doc}" if d.doc else "") + where
+        if sym.kind == "definition":
+            source = _source(text, d.span)
+            if d.doc:
+                source = re.sub(r'\s*"(?:[^"\\\n]|\\.)*"\s*$', "", source)
+            facts = ("definition · a formula with parameters, bound to the arguments' values" if d.formals
+                     else "definition · a named formula") + ", computed where it is used"
+            return f"```fsm\n{source}\n```\n{facts}" + (f"\n\n{d.doc}" if d.doc else "") + where
+        if sym.kind == "action":
+            facts = f"action block · {_actions_count(d.actions)}, run where `do {d.name}` stands"
+            return (f"```fsm\n{_action_source(text, d)}\n```\n{facts}" + (f"\n\n{d.doc}" if d.doc else "")
+                    + where)
+        if sym.kind == "formal":
+            what = "definition" if isinstance(d, s.Definition) else "action block"
+            head = f"```fsm\n{_signature(d)}\n```"
+            return (head + f"\nparameter `{sym.name}` of {what} `{d.name}`: the argument's value, computed once"
+                    + where)
+        if sym.kind == "local":
+            head = f"```fsm\nlet {d.name} = {_source(text, d.value.span)}\n```"
+            facts = ("local value · computed here, for the rest of the block" if isinstance(d, s.LetAction)
+                     else "local value (`let ... in`) · computed once, for what follows it")
+            return head + "\n" + facts + where
+        if sym.kind == "every":
+            return (f"```fsm\nevery {d.hook} {{ … }}\n```\n{_actions_count(d.actions)} every (alive) "
+                    "robot runs at the start of every control step, whatever its state, before the "
+                    "transitions" + where)
+        if sym.kind == "stop":
+            if d.condition is None:
+                return ("```fsm\nstop never\n```\nthe run goes on until the tick cap "
+                        "(no `terminal` state or settled path ends it)" + where)
+            return (f"```fsm\nstop when {_source(text, d.condition.span)}\n```\nthe run ends after the step "
+                    "in which the condition holds for every robot that has not failed (or at the tick cap)"
+                    + where)
         return f"`{sym.name}`"
 
     # ---- completion -----------------------------------------------------------------------------
@@ -497,7 +676,7 @@ class Project:
         if dotted:
             head = dotted.group(1)
             items = [Completion(p[len(head) + 1:], "primitive", signature(catalogue.PRIMITIVES[p]),
-                                catalogue.PRIMITIVES[p].doc, _snippet(p)[len(head) + 1:])
+                                catalogue.PRIMITIVES[p].doc, (_snippet(p) or "")[len(head) + 1:] or None)
                      for p in catalogue.PRIMITIVES if p.startswith(head + ".")]
             messages = [sym for sym in symbols if sym.kind == "message" and sym.name == head]
             items += [Completion(sym.name, "field", _field_text(sym.decl).split("\n")[1], sym.decl.doc)
@@ -510,6 +689,13 @@ class Project:
             return states
         if re.match(r"\s*on\s+\w*$", before):
             return [Completion(h, "keyword", "hook", "") for h in vocabulary.hooks()]
+        if re.search(r"(?<![\w.])do\s+\w*$", before):  # an action block's name
+            return [Completion(sym.name, "action", _signature(sym.decl), sym.decl.doc, _call_snippet(sym.decl))
+                    for sym in _unique(sym for sym in symbols if sym.kind == "action")]
+        if re.match(r"\s*every\s+\w*$", before):
+            return [Completion("tick", "keyword", "hook", _word_text("every"))]
+        if re.match(r"\s*stop\s+\w*$", before):
+            return [Completion(w, "keyword", "keyword", _word_text("stop", w)) for w in ("when", "never")]
         if re.match(r"\s*var\s+\w+\s*:\s*\w*$", before):
             return [Completion(t, "type", "type", "") for t in vocabulary.type_names()]
         if re.match(r"\s*led\b", before) or re.search(r"camera\.\w+\(\s*[\w|\s]*$", before):
@@ -519,8 +705,12 @@ class Project:
             return colours + [Completion(k, "keyword", "keyword", "") for k in ("if", "then", "else")]
         items = [Completion(p, "primitive", signature(spec), spec.doc, _snippet(p))
                  for p, spec in catalogue.PRIMITIVES.items()]
-        for sym in _unique(sym for sym in symbols if sym.kind in VALUE_KINDS):
-            items.append(Completion(sym.name, sym.kind, _short(self, sym), getattr(sym.decl, "doc", "")))
+        here = [sym for f in scope if f.path == path for sym in f.symbols
+                if sym.kind in LOCAL_KINDS and _covers(sym.visible, line, column)]
+        for sym in _unique([*reversed(here), *(sym for sym in symbols if sym.kind in VALUE_KINDS)]):
+            snippet = _call_snippet(sym.decl) if sym.kind == "definition" else None
+            doc = getattr(sym.decl, "doc", "") if sym.kind not in LOCAL_KINDS else ""
+            items.append(Completion(sym.name, sym.kind, _short(self, sym), doc, snippet))
         items += [Completion(k, "keyword", "keyword", "") for k in vocabulary.keywords()]
         items += [Completion(c, "colour", palette.hex_colour(c), "") for c in vocabulary.colours()]
         return items
@@ -529,7 +719,8 @@ class Project:
 @dataclass(frozen=True)
 class Completion:
     label: str
-    kind: str  # primitive | state | param | var | field | member | keyword | colour | type
+    kind: str  # primitive | state | param | var | field | member | definition | action | formal | local
+    #            | keyword | colour | type
     detail: str
     doc: str
     snippet: str | None = None  # with ${1:arg} placeholders, for clients that take snippets
@@ -541,6 +732,65 @@ def _unique(symbols: Iterable[Symbol]) -> Iterator[Symbol]:
         if sym.name not in seen:
             seen.add(sym.name)
             yield sym
+
+
+def _same(a: Symbol, b: Symbol) -> bool:
+    """One binding, in two indexes of one text (a broken text is indexed afresh each time)."""
+    return a is b or (a.path, a.kind, a.name, a.span) == (b.path, b.kind, b.name, b.span)
+
+
+def _actions_count(actions) -> str:
+    count = len(actions)
+    return "no actions" if count == 0 else f"{count} action{'s' * (count != 1)}"
+
+
+def _signature(d) -> str:
+    """``let NAME(a, b)`` or ``action NAME(a, b)``: how a definition or action block is used."""
+    keyword = "let" if isinstance(d, s.Definition) else "action"
+    formals = "" if d.formals is None else f"({', '.join(n for n, _ in d.formals)})"
+    return f"{keyword} {d.name}{formals}"
+
+
+def _call_snippet(d) -> str | None:
+    if not d.formals:
+        return None
+    return f"{d.name}({', '.join(f'${{{i}:{n}}}' for i, (n, _) in enumerate(d.formals, 1))})"
+
+
+MAX_SOURCE_LINES = 12  # of a definition's or action block's source in a hover
+
+
+def _source(text: str, span: s.Span) -> str:
+    """The source of ``span`` as written, its later lines less the indentation of its first
+    column (so that a formula laid out over several lines keeps its layout), at most
+    ``MAX_SOURCE_LINES`` lines."""
+    lines = text.split("\n")
+    if span.line > len(lines):
+        return "…"
+    if span.line == span.end_line:
+        return lines[span.line - 1][span.column - 1: span.end_column - 1]
+    rows = [lines[span.line - 1][span.column - 1:]] + lines[span.line: min(span.end_line, len(lines))]
+    if span.end_line <= len(lines):
+        rows[-1] = rows[-1][: span.end_column - 1]
+    indent = span.column - 1
+    for i in range(1, len(rows)):
+        strip = min(indent, len(rows[i]) - len(rows[i].lstrip()))
+        rows[i] = rows[i][strip:].rstrip()
+    if len(rows) > MAX_SOURCE_LINES:
+        rows = rows[:MAX_SOURCE_LINES] + ["…"]
+    return "\n".join(rows)
+
+
+def _action_source(text: str, d: s.ActionBlock) -> str:
+    """``action NAME(a) { ... }`` with the block's actions as written."""
+    head = _signature(d)
+    if not d.actions:
+        return head + " {}"
+    first, last = d.actions[0].span, d.actions[-1].span
+    body = _source(text, s.Span(first.path, first.line, first.column, last.end_line, last.end_column))
+    if first.line == last.end_line and "\n" not in body:
+        return f"{head} {{ {body} }}"
+    return head + " {\n" + "\n".join("  " + row for row in body.split("\n")) + "\n}"
 
 
 def _snippet(name: str) -> str | None:
@@ -618,6 +868,12 @@ def _short(project: Project, sym: Symbol) -> str:
         return f"variable · {sym.decl.type_name or _var_type(project, sym) or '?'}"
     if sym.kind == "field":
         return f"message field · {sym.decl.encoding}"
+    if sym.kind in ("definition", "action"):
+        return _signature(sym.decl)
+    if sym.kind == "formal":
+        return f"parameter of `{sym.decl.name}`"
+    if sym.kind == "local":
+        return "local value (`let`)"
     return sym.kind
 
 
@@ -645,8 +901,43 @@ def _primitive_text(name: str) -> str:
     spec = catalogue.PRIMITIVES.get(name)
     if spec is None:
         return f"`{name}`: no such primitive"
-    what = "sensor query" if spec.kind == "query" else "motion primitive (a vector for `move`)"
+    if spec.kind == "sender":
+        what = "the sender of a received message: only inside a message predicate or a per-message argument"
+    elif spec.kind == "query":
+        what = "function (computed at check time on constants)" if spec.fold is not None else "sensor query"
+    else:
+        what = "motion primitive (a vector for `move`)"
     return f"```fsm\n{signature(spec)}\n```\n{what}\n\n{spec.doc}"
+
+
+# What the language's own words do (hover on them; the `let` of each place it may stand).
+WORDS = {
+    ("let", "definition"): "`let NAME = EXPR` or `let NAME(a, b) = EXPR` at the top level: a **definition**, "
+                           "a named formula. Each use stands for the formula as if it were written there: "
+                           "typed and computed there, each time; `NAME(x, y)` binds the parameters to the "
+                           "arguments' values, each computed once.",
+    ("let", "expression"): "`let a = X, b = Y in E`: names for values computed once, for the expression "
+                           "after `in` (each binding sees the ones before it).",
+    ("in", "expression"): "`let a = X, b = Y in E`: `E`, with `a` and `b` naming values computed once.",
+    ("let", "block"): "`let NAME = EXPR` in a block: a name for a value computed here, for the rest of the "
+                      "block (and the blocks in it).",
+    ("action", ""): "`action NAME { ... }` or `action NAME(a, b) { ... }`: an **action block**, named "
+                    "actions that `do NAME` runs where it stands, as if they were written there.",
+    ("do", ""): "`do NAME` or `do NAME(a, b)`: run the actions of the action block `NAME` here (its "
+                "parameters bound to the arguments' values, each computed once).",
+    ("priority", ""): "`priority N`: the transitions leaving a state are tried higher priority first "
+                      "(an integer from -1000 to 1000; default 0), among equal priorities in declared "
+                      "order (an included file's first).",
+    ("every", ""): "`every tick { ... }`: actions every (alive) robot runs at the start of every control "
+                   "step, whatever its state, before the transitions; at most one.",
+    ("stop", "when"): "`stop when COND`: the run ends after the step in which COND holds for every robot "
+                      "that has not failed.",
+    ("stop", "never"): "`stop never`: the run goes on until the tick cap (a controller that runs for ever).",
+}
+
+
+def _word_text(word: str, where: str = "") -> str:
+    return WORDS.get((word, where)) or WORDS.get((word, "")) or f"`{word}`"
 
 
 def _keyword_text(callee: str, name: str) -> str:

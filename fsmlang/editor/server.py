@@ -7,16 +7,23 @@
   exact place as related information. A fragment is checked in the behaviours that include it
   (its own syntax errors at once; the rest once it is saved, since the builder reads included
   files from disk).
-* **Hover** — a parameter's or variable's type, unit, value and doc; a primitive's signature and
-  doc; a message field's bytes, bits, width and unit; a colour's RGB; a state's and a
-  transition's doc.
+* **Hover** — a parameter's or variable's type, unit, value and doc; a definition's formula and
+  doc; an action block's actions and doc; a ``let`` binding's value, a definition's or action
+  block's parameter; a primitive's signature and doc; a message field's bytes, bits, width and
+  unit; a colour's RGB; a state's and a transition's doc; what ``every tick``, ``stop``,
+  ``let``, ``in``, ``action``, ``do`` and ``priority`` do.
 * **Go to definition / find references** — states, transitions, parameters, variables, message
-  fields and enum members, across includes (a name a fragment reads resolves into the
-  behaviours that include it); an ``include`` goes to the included file.
-* **Completion** — primitives with their arguments, state names after ``->``, colours after
-  ``led``, hooks after ``on``, type names after ``var x:``, fields after ``Message.``.
-* **Document symbols** — parameters, variables, the message and its fields, states and
-  transitions. **Formatting** — ``fsmlang fmt``'s layout.
+  fields, enum members, definitions and action blocks (``do NAME``), across includes (a name a
+  fragment reads resolves into the behaviours that include it); the names ``let`` binds and the
+  parameters of definitions and action blocks, where they are visible; an ``include`` goes to
+  the included file.
+* **Completion** — primitives with their arguments, definitions (with their parameters), the
+  ``let`` names and parameters visible there, state names after ``->``, action blocks after
+  ``do``, colours after ``led``, hooks after ``on``, ``tick`` after ``every``, ``when`` and
+  ``never`` after ``stop``, type names after ``var x:``, fields after ``Message.``.
+* **Document symbols** — parameters, variables, the message and its fields, definitions and
+  action blocks (their parameters under them), states, transitions, ``every tick`` and the
+  ``stop`` rule. **Formatting** — ``fsmlang fmt``'s layout.
 
 The index is built from the syntax tree and survives syntax errors: while a file does not
 parse, navigation uses its last good version.
@@ -62,12 +69,16 @@ def _pygls() -> bool:
         "param": lsp.CompletionItemKind.Constant, "var": lsp.CompletionItemKind.Variable,
         "field": lsp.CompletionItemKind.Field, "member": lsp.CompletionItemKind.EnumMember,
         "keyword": lsp.CompletionItemKind.Keyword, "colour": lsp.CompletionItemKind.Color,
-        "type": lsp.CompletionItemKind.TypeParameter,
+        "type": lsp.CompletionItemKind.TypeParameter, "definition": lsp.CompletionItemKind.Value,
+        "action": lsp.CompletionItemKind.Method, "formal": lsp.CompletionItemKind.Variable,
+        "local": lsp.CompletionItemKind.Variable,
     })
     SYMBOL_KIND.update({
         "state": lsp.SymbolKind.Class, "transition": lsp.SymbolKind.Event, "param": lsp.SymbolKind.Constant,
         "var": lsp.SymbolKind.Variable, "message": lsp.SymbolKind.Struct, "field": lsp.SymbolKind.Field,
-        "member": lsp.SymbolKind.EnumMember,
+        "member": lsp.SymbolKind.EnumMember, "definition": lsp.SymbolKind.Function,
+        "action": lsp.SymbolKind.Method, "formal": lsp.SymbolKind.TypeParameter,
+        "every": lsp.SymbolKind.Event, "stop": lsp.SymbolKind.Boolean,
     })
     return True
 
@@ -231,18 +242,29 @@ class _Fsm:
         text = index.text
         top: list[lsp.DocumentSymbol] = []
         message: lsp.DocumentSymbol | None = None
+        owners: dict[int, lsp.DocumentSymbol] = {}  # definitions and action blocks, by their node
         for sym in index.symbols:
+            if sym.kind not in SYMBOL_KIND:  # the names a `let` binds: not in the outline
+                continue
             extent = sym.extent or sym.span
             detail = ""
             name = sym.name
+            d = sym.decl
             if sym.kind == "transition":
-                d = sym.decl
-                detail = f"{', '.join(n for n, _ in d.sources)} -> {d.target}"
-                name = f"{sym.name}: {detail}"
+                edge = f"{', '.join(n for n, _ in d.sources)} -> {d.target}"
+                name = f"{sym.name}: {edge}"
+                detail = edge + (f" priority {d.priority}" if d.priority is not None else "")
             elif sym.kind == "state":
-                detail = " ".join(m for m, _ in sym.decl.markers) or sym.decl.doc
+                detail = " ".join(m for m, _ in d.markers) or d.doc
             elif sym.kind in ("param", "var", "field"):
-                detail = sym.decl.doc
+                detail = d.doc
+            elif sym.kind in ("definition", "action"):
+                formals = f"({', '.join(n for n, _ in d.formals)})" if d.formals is not None else ""
+                detail = " ".join(x for x in (formals, d.doc) if x)
+            elif sym.kind == "every":
+                detail = f"{len(d.actions)} action{'s' * (len(d.actions) != 1)}"
+            elif sym.kind == "stop" and d.condition is not None:
+                detail = _first_line(text, d.condition.span)
             entry = lsp.DocumentSymbol(name=name, kind=SYMBOL_KIND[sym.kind], range=self.range(extent, text),
                                        selection_range=self.range(sym.span, text), detail=detail or None,
                                        children=[])
@@ -252,7 +274,13 @@ class _Fsm:
             elif sym.kind in ("field", "member") and message is not None:
                 if sym.kind == "field":
                     message.children.append(entry)
+            elif sym.kind == "formal":
+                owner = owners.get(id(d))
+                if owner is not None:
+                    owner.children.append(entry)
             else:
+                if sym.kind in ("definition", "action"):
+                    owners[id(d)] = entry
                 top.append(entry)
         return top
 
@@ -268,6 +296,17 @@ class _Fsm:
                 item.insert_text_format = lsp.InsertTextFormat.Snippet
             items.append(item)
         return items
+
+
+def _first_line(text: str, span: s.Span) -> str:
+    """The source of ``span`` on its first line ("…" after it when it goes on)."""
+    lines = text.split("\n")
+    if span.line > len(lines):
+        return ""
+    row = lines[span.line - 1]
+    if span.line == span.end_line:
+        return row[span.column - 1: span.end_column - 1]
+    return row[span.column - 1:].rstrip() + " …"
 
 
 @functools.cache
