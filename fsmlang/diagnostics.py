@@ -66,6 +66,7 @@ _TABLE = [
     ("E409", "error", "condition is not a boolean"),
     ("E410", "error", "message value used where it has no meaning"),
     ("E411", "error", "number out of range"),
+    ("E412", "error", "a swarm metric and a robot's value mixed"),
     # message layout
     ("E500", "error", "message fields overlap"),
     ("E501", "error", "message field past the layout's size"),
@@ -128,10 +129,13 @@ def has_errors(diagnostics) -> bool:
 
 def render_text(diagnostics: list[Diagnostic], sources: dict[str, str], colour: bool = False) -> str:
     out = []
+    split: dict[str, list[str]] = {}  # each file's lines, split once however many diagnostics
     for d in diagnostics:
         s = d.span
         out.append(f"{s.path}:{s.line}:{s.column}: {d.code} {d.message}")
-        lines = source_lines(sources.get(s.path, ""))
+        if s.path not in split:
+            split[s.path] = source_lines(sources.get(s.path, ""))
+        lines = split[s.path]
         if 1 <= s.line <= len(lines):
             text = lines[s.line - 1].expandtabs(1)
             if len(text) > 200:  # a generated one-line file: show the neighbourhood only

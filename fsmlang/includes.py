@@ -15,12 +15,12 @@ project (by ``..`` or a link), is E105, and nothing of that file is read or show
 from __future__ import annotations
 
 import os
-import stat
 from pathlib import Path
 
 from fsmlang import syntax as s
 from fsmlang.diagnostics import Diagnostic
 from fsmlang.errors import ReadError
+from fsmlang.files import NotReadable, read_bytes
 from fsmlang.parser import MAX_BYTES, parse
 
 MAX_INCLUDE_DEPTH = 32
@@ -34,18 +34,14 @@ def read_source(path: str) -> str:
     """The text of a regular file of at most MAX_BYTES bytes; ReadError otherwise. A FIFO or
     a device is refused before it is opened for reading (opening a FIFO would wait)."""
     try:
-        if not stat.S_ISREG(os.stat(path).st_mode):
-            raise ReadError(f"{path}: not a regular file")
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-        with os.fdopen(fd, "rb") as f:
-            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):  # swapped since: refuse it too
-                raise ReadError(f"{path}: not a regular file")
-            data = f.read(MAX_BYTES + 1)
+        data = read_bytes(path, MAX_BYTES)
+    except NotReadable as err:
+        if err.strerror.startswith("larger"):
+            raise TooLarge(f"{path}: larger than {MAX_BYTES:,} bytes, the limit for a controller "
+                           "(split it with `include`)") from None
+        raise ReadError(f"{path}: {err.strerror}") from None
     except (OSError, ValueError) as err:  # ValueError: a NUL byte in the path
         raise ReadError(f"cannot read {path}: {getattr(err, 'strerror', None) or err}") from None
-    if len(data) > MAX_BYTES:
-        raise TooLarge(f"{path}: larger than {MAX_BYTES:,} bytes, the limit for a controller "
-                       "(split it with `include`)")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as err:

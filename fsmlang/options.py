@@ -51,6 +51,21 @@ def _range(low: int, high: int) -> str:
     return f"at least {low}" if high >= 2**63 - 1 else f"from {low} to {high}"
 
 
+def _checked(check):
+    """A path check that turns what the operating system says of a bad name (too long, a NUL
+    byte) into the option's error."""
+
+    def parse(text: str) -> str:
+        try:
+            return check(text)
+        except (OSError, ValueError) as err:
+            raise argparse.ArgumentTypeError(f"{text[:80]}: {getattr(err, 'strerror', None) or err}") from None
+
+    parse.__name__ = check.__name__
+    return parse
+
+
+@_checked
 def output_file(text: str) -> str:
     """A file that can be written: its folder exists and is writable, and it is not a folder."""
     path = Path(text)
@@ -64,6 +79,7 @@ def output_file(text: str) -> str:
     return text
 
 
+@_checked
 def output_folder(text: str) -> str:
     """A folder that exists and is writable, or can be made (its nearest existing parent is a
     writable folder)."""

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from typing import Any
 
@@ -91,15 +92,20 @@ def _overrides(args) -> dict[str, Any]:
 def experiment(args) -> int:
     """``fsmlang experiment``: 0 all trials done, 1 some trials failed, 2 bad input, 130 stopped."""
     from runtime.experiments.plan import make_plan, output_dir
-    from runtime.experiments.spec import load_spec
+    from runtime.experiments.spec import ExperimentError, load_spec
     from runtime.experiments.store import CSV_NAME, DB_NAME, TABLE_NAME, arena_cache, connect
     from runtime.experiments.sweep import run_sweep
 
     spec, spec_path = load_spec(getattr(args, "spec", None), _overrides(args))
     out = getattr(args, "out", None)
-    db = output_dir(spec, spec_path, out) / DB_NAME
+    folder = output_dir(spec, spec_path, out)
+    try:
+        output_folder(str(folder))
+    except argparse.ArgumentTypeError as err:
+        raise ExperimentError(f"out: {err}") from None
+    db = folder / DB_NAME
     cache = {}
-    if db.is_file():  # reuse the A*/geodesic paths computed by an earlier run
+    if os.path.isfile(db):  # reuse the A*/geodesic paths computed by an earlier run
         conn = connect(db)
         cache = arena_cache(conn)
         conn.close()

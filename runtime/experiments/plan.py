@@ -167,7 +167,7 @@ def _find(p: str, spec_path: Path | None) -> Path | None:
         if spec_path is not None:
             cands.append(spec_path.resolve().parent / p)
         cands.append(REPO / p)  # the shipped behaviours, from anywhere
-    return next((c for c in cands if c.is_file()), None)
+    return next((c for c in cands if os.path.isfile(c)), None)  # False for a name too long or with NUL
 
 
 def _param_overrides(spec: Spec, graph, bid: str, src: str) -> dict[str, Any]:

@@ -53,6 +53,7 @@ from pydantic import (
 )
 
 from fsmlang.errors import FsmlangError
+from fsmlang.files import read_bytes
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -223,16 +224,16 @@ def load_spec(path: str | None, overrides: dict[str, Any] | None = None) -> tupl
     if path is not None:
         spec_path = Path(path)
         try:
-            raw = spec_path.read_bytes()
+            raw = read_bytes(spec_path, 1_000_000)
         except FileNotFoundError:
             raise ExperimentError(f"{path}: no such spec file") from None
-        except OSError as err:
-            raise ExperimentError(f"{path}: cannot read: {err.strerror or err}") from None
+        except (OSError, ValueError) as err:
+            raise ExperimentError(f"{str(path)[:200]}: cannot read: {getattr(err, 'strerror', None) or err}") from None
         try:
             data = tomllib.loads(raw.decode("utf-8"))
         except UnicodeDecodeError as err:
             raise ExperimentError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
-        except tomllib.TOMLDecodeError as err:
+        except (tomllib.TOMLDecodeError, ValueError) as err:  # ValueError: an integer of 4,300+ digits
             raise ExperimentError(f"{path}: TOML: {err}") from None
     where = {}
     for key, value in (overrides or {}).items():

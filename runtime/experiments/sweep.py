@@ -67,7 +67,10 @@ def run_sweep(plan: Plan, *, workers: int | None = None, executor: str | None = 
     log = log or (lambda msg: print(msg, file=sys.stderr))
     if figures:
         pictures_of.require_matplotlib()
-    plan.out.mkdir(parents=True, exist_ok=True)
+    try:
+        plan.out.mkdir(parents=True, exist_ok=True)
+    except (OSError, ValueError) as err:
+        raise ExperimentError(f"out: cannot make {plan.out}: {getattr(err, 'strerror', None) or err}") from None
     conn = connect(plan.out / DB_NAME)
     try:
         done = stored_keys(conn)

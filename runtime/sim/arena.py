@@ -76,6 +76,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 import re
 import tomllib
 from pathlib import Path
@@ -100,6 +101,7 @@ from shapely.geometry import Point, Polygon, box
 from shapely.geometry.polygon import orient
 
 from fsmlang.errors import FsmlangError
+from fsmlang.files import read_bytes
 
 FOOTBOT_RADIUS = 0.085036758
 """Foot-bot body radius (m), as in ARGoS."""
@@ -120,6 +122,7 @@ ITEM_GREY = 0.0
 MAX_SIDE = 1000.0
 """The longest side an arena may have (m): 100,000 robots at the paper's density fit in 253 m."""
 MAX_OBSTACLES = 10_000
+MAX_FILE_BYTES = 16_000_000
 MAX_VERTICES = 10_000
 """Per polygon."""
 MAX_PATCHES = 10_000
@@ -690,7 +693,7 @@ def resolve_arena_path(name_or_path: str | Path) -> Path:
     """A path to a ``.toml`` file, or a bare name (with or without ``.toml``) in ``arenas/``."""
     s = str(name_or_path)
     p = Path(s)
-    if p.exists() or "/" in s or "\\" in s:
+    if os.path.exists(p) or "/" in s or "\\" in s:
         return p
     stem = s[:-5] if s.endswith(".toml") else s
     return ARENAS_DIR / f"{stem}.toml"
@@ -700,13 +703,13 @@ def load_arena(name_or_path: str | Path) -> Arena:
     """Load and validate an arena file (a path, or a name from ``arenas/``)."""
     path = resolve_arena_path(name_or_path)
     try:
-        raw = path.read_bytes()
+        raw = read_bytes(path, MAX_FILE_BYTES)
     except FileNotFoundError:
         names = ", ".join(arena_names())
         raise ArenaError(str(name_or_path), "", "no such arena file",
                          f"known arenas: {names}" if names else "") from None
-    except OSError as e:
-        raise ArenaError(str(path), "", f"cannot read: {e.strerror or e}") from None
+    except (OSError, ValueError) as e:  # ValueError: a NUL byte in the name
+        raise ArenaError(str(path)[:200], "", f"cannot read: {getattr(e, 'strerror', None) or e}") from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as e:

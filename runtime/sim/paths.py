@@ -34,6 +34,7 @@ from runtime.sim.arena import FOOTBOT_RADIUS, Arena, ArenaError
 __all__ = ["FOOTBOT_RADIUS", "PlannedPath", "astar_path", "geodesic_path", "polyline_length"]
 
 _SLACK = 1e-7
+MAX_CORNERS = 4_000  # reflex corners of the free space: the visibility graph has up to 8M candidate edges
 MAX_GRID_CELLS = 16_000_000  # the A* grid's cells (a few hundred MB of work arrays at most)
 
 
@@ -207,9 +208,10 @@ def astar_path(arena: Arena, resolution: float = 0.05, radius: float = FOOTBOT_R
 # --------------------------------------------------------------------------- geodesic
 
 
-def _reflex_vertices(geom) -> np.ndarray:
-    """Vertices where the free space (interior on the left of every ring) turns right."""
-    out = []
+def _reflex_vertices(geom) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices where the free space (interior on the left of every ring) turns right, with
+    the vertex before and after each on its ring."""
+    out, before, after = [], [], []
     for p in shapely.get_parts(geom):
         for ring in [p.exterior, *p.interiors]:
             c = np.asarray(ring.coords, dtype=np.float64)[:-1]
@@ -217,9 +219,23 @@ def _reflex_vertices(geom) -> np.ndarray:
                 continue
             prev, nxt = np.roll(c, 1, axis=0), np.roll(c, -1, axis=0)
             a, b = c - prev, nxt - c
-            cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-            out.append(c[cross < -1e-12])
-    return np.vstack(out) if out else np.zeros((0, 2))
+            reflex = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0] < -1e-12
+            out.append(c[reflex])
+            before.append(prev[reflex])
+            after.append(nxt[reflex])
+    if not out:
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2))
+    return np.vstack(out), np.vstack(before), np.vstack(after)
+
+
+def _tangent(at: np.ndarray, before: np.ndarray, after: np.ndarray, to: np.ndarray) -> np.ndarray:
+    """Whether the line from each reflex vertex ``at`` towards ``to`` leaves both its ring
+    neighbours on one side: only such (tangent) edges can lie on a shortest path, which bends
+    round a corner and never cuts into it."""
+    d = to - at
+    side_b = d[:, 0] * (before[:, 1] - at[:, 1]) - d[:, 1] * (before[:, 0] - at[:, 0])
+    side_a = d[:, 0] * (after[:, 1] - at[:, 1]) - d[:, 1] * (after[:, 0] - at[:, 0])
+    return side_b * side_a >= 0.0
 
 
 def geodesic_path(arena: Arena, radius: float = FOOTBOT_RADIUS) -> PlannedPath:
@@ -236,9 +252,24 @@ def geodesic_path(arena: Arena, radius: float = FOOTBOT_RADIUS) -> PlannedPath:
     if region.covers(shapely.LineString([start, goal])):
         return PlannedPath(length=math.dist(start, goal), points=[start, goal])
 
-    nodes = np.vstack([np.array([start, goal]), _reflex_vertices(comp)])
+    corners, before, after = _reflex_vertices(comp)
+    if len(corners) > MAX_CORNERS:
+        raise ArenaError(arena.source_path, "obstacle", f"{len(corners):,} obstacle corners; the "
+                         f"geodesic is computed for at most {MAX_CORNERS:,}",
+                         "use fewer, simpler obstacles (or no goal, if no path is measured)")
+    nodes = np.vstack([np.array([start, goal]), corners])
     n = len(nodes)
     iu, ju = np.triu_indices(n, k=1)
+    # start and goal (nodes 0 and 1) are free ends; a corner takes only edges tangent at it
+    ends = np.vstack([np.full((2, 2), np.nan), corners])
+    prev = np.vstack([np.full((2, 2), np.nan), before])
+    nxt = np.vstack([np.full((2, 2), np.nan), after])
+    keep = np.ones(len(iu), dtype=bool)
+    for here, there in ((iu, ju), (ju, iu)):
+        corner = here >= 2
+        keep[corner] &= _tangent(ends[here[corner]], prev[here[corner]], nxt[here[corner]],
+                                 nodes[there[corner]])
+    iu, ju = iu[keep], ju[keep]
     segs = np.stack([nodes[iu], nodes[ju]], axis=1)
     ok = shapely.covers(region, shapely.linestrings(segs))
     iu, ju = iu[ok], ju[ok]

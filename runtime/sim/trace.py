@@ -36,11 +36,13 @@ from __future__ import annotations
 import json
 import math
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from fsmlang import palette
 from fsmlang.errors import FsmlangError
 
 
@@ -235,7 +237,7 @@ def load_trace(path: str | Path) -> Trace:
         raise
     except MemoryError:  # an array header claiming more than its compressed data holds
         raise TraceError(f"{path}: a damaged trace: an array claims more memory than there is") from None
-    except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile, RuntimeError) as err:
+    except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile, zlib.error, RuntimeError) as err:
         raise TraceError(f"{path}: not a readable fsmlang trace ({type(err).__name__}: {err})") from None
     _check(path, meta, arrays)
     _check_optional(path, meta, arrays, extra)
@@ -252,12 +254,26 @@ def _check(path, meta, arrays: dict[str, np.ndarray]) -> None:
     for key in ("states", "labels", "colours"):
         if not (isinstance(meta.get(key), list) and all(isinstance(x, str) for x in meta[key])):
             bad(f"meta.{key} is not a list of names")
+    unknown = [c for c in meta["colours"] if c not in palette.COLOURS]
+    if unknown:
+        bad(f"meta.colours names {unknown[0]!r}, not a colour of fsmlang.palette")
+    transitions = meta.get("transitions", [])
+    if not (isinstance(transitions, list) and all(
+            isinstance(e, list) and len(e) == 2 and all(isinstance(x, str) for x in e) for e in transitions)):
+        bad("meta.transitions is not a list of [sources, target] names")
+    for key in ("arena_file", "behavior", "arena"):
+        if meta.get(key) is not None and not isinstance(meta[key], str):
+            bad(f"meta.{key} is not a string")
+    if not isinstance(meta.get("summary", {}), dict):
+        bad("meta.summary is not a JSON object")
     ts = meta.get("tick_seconds", 0.1)
     if not (_number(ts) and 0 < ts <= 1e6):
         bad(f"meta.tick_seconds is {ts!r}, not a positive number of seconds")
     for name, a in arrays.items():
         if a.ndim != _SHAPES[name] or a.dtype.kind not in "biuf":
             bad(f"`{name}` is a {a.dtype} array of shape {a.shape}")
+    if arrays["alive"].dtype.kind != "b":
+        bad(f"`alive` is a {arrays['alive'].dtype} array, not bool")
     t, n = arrays["state"].shape
     shapes = {"position": (t, n, 2), "heading": (t, n), "led": (t, n), "alive": (t, n), "fired": (t, n),
               "tick": (t,)}
