@@ -289,6 +289,8 @@ def _check(path, meta, arrays: dict[str, np.ndarray]) -> None:
             bad(f"`{name}` holds values outside {low}..{top - 1}")
     if not (np.isfinite(arrays["position"]).all() and np.isfinite(arrays["heading"]).all()):
         bad("positions or headings that are not finite")
+    if arrays["position"].size and np.abs(arrays["position"]).max() > 1e6:
+        bad("positions more than 1,000 km from the origin")
 
 
 def _number(v) -> bool:
