@@ -125,6 +125,9 @@ class Builder(Expressions):
         self.expansion_left = MAX_EXPANSION
         self.depth = 0  # expressions being typed, one inside another
         self._reported: set = set()
+        self.swarm_mode = None  # see Expressions.swarm_mode
+        self.metric_types: dict[str, t.Type] = {}  # metrics built so far, in declared order
+        self.state_names: dict = {}
 
     def error(self, code: str, message: str, span: s.Span, hint: str = "") -> None:
         key = (code, message, span)
@@ -154,19 +157,24 @@ class Builder(Expressions):
         definitions = [d for d in decls if isinstance(d, s.Definition | s.ActionBlock)]
         every = [d for d in decls if isinstance(d, s.EveryTick)]
         stops = [d for d in decls if isinstance(d, s.Stop)]
+        metric_decls = [d for d in decls if isinstance(d, s.MetricDecl)]
+        records = [d for d in decls if isinstance(d, s.RecordDecl)]
         if not states and (header is not None or decls):
             self.error("E300", "the behaviour has no states", header.span if header else s.Span(path, 1, 1, 1, 2),
                        'declare where robots start: state Exploring initial { led black }')
 
-        self.declare_names(params, variables, messages, definitions)
+        self.declare_names(params, variables, messages, definitions, metric_decls)
         built_params = [p for p in (self.param(d) for d in params) if p]
         message = self.message(messages)
         built_vars = [v for v in (self.variable(d) for d in variables) if v]
         every_tick = self.every_tick(every)
         state_names = self.declare_states(states)
+        self.state_names = state_names
         built_states = [self.state(d) for d in states if d.name in state_names and state_names[d.name] is d]
         built_transitions = self.transitions(transitions, state_names)
+        built_metrics = [x for x in (self.metric(d) for d in metric_decls) if x]
         stop = self.stop(stops)
+        record = self.record(records)
 
         graph = m.StateGraph(
             name=header.name if header else Path(path).stem,
@@ -179,11 +187,13 @@ class Builder(Expressions):
             transitions=tuple(built_transitions),
             every_tick=every_tick,
             stop=stop,
+            metrics=tuple(built_metrics),
+            record=record,
         )
         return Compiled(graph, self.diags, self.sources, self.usage)
 
     # ---- names ---------------------------------------------------------------------------------
-    def declare_names(self, params, variables, messages, definitions=()):
+    def declare_names(self, params, variables, messages, definitions=(), metrics=()):
         seen: dict[str, s.Span] = {}
 
         def claim(name: str, span: s.Span, what: str) -> None:
@@ -219,6 +229,8 @@ class Builder(Expressions):
                                    "enum members share the file's names; rename it")
                     else:
                         seen[member] = f.span
+        for d in metrics:
+            claim(d.name, d.name_span, "metric")
         for d in definitions:
             what = "definition" if isinstance(d, s.Definition) else "action block"
             claim(d.name, d.name_span, what)
@@ -467,6 +479,48 @@ class Builder(Expressions):
         self.owner = "every tick"
         return self.actions(block.actions)
 
+    def metric(self, d: s.MetricDecl) -> m.Metric | None:
+        """``metric NAME = EXPR``: typed as the swarm's (see Expressions.swarm_mode)."""
+        if self.usage.spans.get(d.name) is not d.name_span:
+            return None
+        self.owner = f"metric {d.name}"
+        self.swarm_mode, self.current_metric = "metric", d.name
+        try:
+            typed = self.expr(d.value)
+        finally:
+            self.swarm_mode = self.current_metric = None
+        if typed.type.kind == "error":
+            self.broken.add(d.name)
+            return None
+        if typed.type.kind not in ("quantity", "bool"):
+            self.error("E403", f"metric `{d.name}` is {typed.type}: a metric is a number (or a condition)",
+                       d.value.span, "e.g. metric clustered = largest_cluster(within: 30cm)")
+            self.broken.add(d.name)
+            return None
+        self.metric_types[d.name] = typed.type
+        return m.Metric(name=d.name, type=typed.type.name, expr=typed.expr, doc=d.doc,
+                        location=location(d.name_span))
+
+    def record(self, decls) -> tuple[str, ...]:
+        """``record a, b``: the variables and message fields the trace keeps, in order."""
+        names: dict[str, s.Span] = {}
+        for d in decls:
+            for name, span in d.names:
+                if name in names:
+                    self.error("E203", f"`{name}` is already recorded (line {names[name].line})", span,
+                               "record each name once")
+                elif name in self.vars or name in self.fields:
+                    names[name] = span
+                    if name in self.vars:
+                        self.usage.var_reads.add(name)
+                elif name not in self.broken:
+                    kind = self.kinds.get(name)
+                    hint = (f"`{name}` is a {kind}; the trace records variables and message fields"
+                            if kind else _suggest(name, list(self.vars) + list(self.fields))
+                            or "record a `var` or a message field")
+                    self.error("E204", f"no variable or message field named `{name}` to record", span, hint)
+        return tuple(names)
+
     def stop(self, stops) -> m.Stop | None:
         for extra in stops[1:]:
             self.error("E306", "a second `stop` rule", extra.span,
@@ -477,8 +531,12 @@ class Builder(Expressions):
         self.owner = "stop"
         when = None
         if d.condition is not None:
-            when = self.condition(d.condition, "E409", "`stop when` needs a condition",
-                                  "e.g. stop when time > 300s")
+            self.swarm_mode = "stop"  # a robot's condition that may read the metrics
+            try:
+                when = self.condition(d.condition, "E409", "`stop when` needs a condition",
+                                      "e.g. stop when time > 300s")
+            finally:
+                self.swarm_mode = None
         return m.Stop(when=when, location=location(d.span))
 
     # ---- actions -------------------------------------------------------------------------------
@@ -490,6 +548,10 @@ class Builder(Expressions):
             for x in actions:
                 if isinstance(x, s.Do):
                     built.extend(self.do(x))
+                elif isinstance(x, s.WorldAction):
+                    act = self.world_action(x)
+                    if act is not None:
+                        built.append(act)
                 elif isinstance(x, s.LetAction):
                     value = self.expr(x.value)
                     local = self.bind_local(x.name, x.name_span, value)
@@ -502,6 +564,21 @@ class Builder(Expressions):
         finally:
             self.scopes.pop()
         return tuple(built)
+
+    def world_action(self, a: s.WorldAction) -> m.Act | None:
+        """``pick_up``, ``pick_up(food)``, ``drop``, ``drop(in: nest)``."""
+        prim = catalogue.ACTIONS[a.name]
+        bound = self.bind_arguments(prim, a.args, a.span)
+        if bound is None:
+            return None
+        args = {}
+        for spec in prim.args:
+            if spec.name in bound:
+                value = self.name_argument(prim, spec, bound[spec.name])
+                if value is None:
+                    return None
+                args[spec.name] = value
+        return m.Act(name=a.name, args=args)
 
     def do(self, a: s.Do) -> list:
         """``do NAME(args)``: the block's actions, typed here as if written here, after a `let`

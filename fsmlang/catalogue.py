@@ -14,10 +14,18 @@ A primitive is written ``name`` when it takes no argument (``time_in_state``, ``
   name (the sender's value), ``sender.range``, ``sender.bearing``, arithmetic over them;
 * ``quantity`` — any quantity; all ``quantity`` arguments of one call share one dimension, which
   is also the result's (``min``, ``max``, ``abs``, ``clamp``) unless ``result`` names a unit rule
-  (``sqrt``: half the dimension; ``pow``: the dimension times the constant exponent).
+  (``sqrt``: half the dimension; ``pow``: the dimension times the constant exponent);
+* names, written bare and never computed: ``item`` — an item kind of the arena (``food``: the
+  arena is not known at check time, so the runtime checks the name when a run starts);
+  ``state`` — one of the behaviour's states; ``place`` — ``nest`` or ``anywhere``;
+* ``robot`` — (aggregates only) a value of each robot, typed as the robot's own.
 
 Kinds: ``query`` (a value), ``motion`` (a vector for ``move``), ``sender`` (a value of the
 sender of a received message, only inside a predicate or a ``per_message`` argument).
+Beside ``PRIMITIVES``, in their own namespaces: ``ACTIONS`` (statements that act on the world:
+``pick_up``, ``drop``), ``METRICS`` (the swarm's built-in measures, only in a ``metric``
+declaration: ``runtime.sim.swarm_metrics``) and ``AGGREGATES`` (``sum`` ... ``count`` of a value
+of each robot, in a ``metric`` declaration).
 ``fold`` computes a pure primitive on constants at check time (parameters may use them).
 
 Sensor ranges (camera, range-and-bearing) are the runtime's; a ``within`` left out means "as far
@@ -36,8 +44,16 @@ from fsmlang import types as t
 @dataclass(frozen=True)
 class Arg:
     name: str
-    type: str  # a fsmlang.types type name, or "pred" / "per_message" / "quantity"
+    # a fsmlang.types type name, or "pred" / "per_message" / "quantity" / "item" / "state" /
+    # "place" / "robot" (see above)
+    type: str
     optional: bool = False
+    integer: tuple[int, int] | None = None  # a constant integer in this range (`ground(2)`)
+
+
+NAME_ARGS = ("item", "state", "place")
+"""Argument types written as a bare name, not computed: an item kind, a state, a place."""
+PLACES = ("nest", "anywhere")
 
 
 @dataclass(frozen=True)
@@ -59,7 +75,8 @@ class Primitive:
 
 
 def _p(name, kind, args, result, doc, per_site=False, fold=None):
-    return Primitive(name, kind, tuple(Arg(*a) for a in args), result, doc, per_site, fold)
+    return Primitive(name, kind, tuple(a if isinstance(a, Arg) else Arg(*a) for a in args), result, doc,
+                     per_site, fold)
 
 
 def _safe(fn):
@@ -136,6 +153,21 @@ PRIMITIVES: dict[str, Primitive] = {
            fold=_safe(_round)),
         # --- ground, light, proximity ----------------------------------------------------------
         _p("on_nest", "query", [], "bool", "The ground sensor sees the nest region under the robot."),
+        _p("ground", "query", [Arg("sensor", "number", integer=(0, 3))], "number",
+           "The grey level (0 black .. 1 white) under motor-ground sensor 0, 1, 2 or 3, at (+,+), "
+           "(-,+), (-,-), (+,-) of (6.3 cm, 1.16 cm) in the robot's frame, as ARGoS orders them "
+           "(0 and 3 ahead of the wheels, 1 and 2 behind): the floor's patches, the nest's grey, "
+           "and the items on the floor."),
+        _p("ground.min", "query", [], "number", "The darkest of the four motor-ground readings."),
+        _p("ground.max", "query", [], "number", "The lightest of the four motor-ground readings."),
+        _p("ground.mean", "query", [], "number", "The mean of the four motor-ground readings."),
+        _p("carrying", "query", [("kind", "item", True)], "bool",
+           "The robot carries an item (of that kind: `carrying(food)`; kinds are the arena's "
+           "`[[items]]` names), as sensed at the start of the tick."),
+        _p("collision", "query", [], "bool",
+           "ARGoS's diffusion sees an obstacle or robot: the proximity readings' mean vector is "
+           "not a faint one within the go-straight range (`go_straight_angle`, "
+           "`diffusion_delta`), so `diffuse` heads away from it."),
         _p("light", "query", [], "number", "Total light intensity over the light sensor's 24 readings."),
         _p("position.x", "query", [], "length",
            "The robot's x coordinate in the arena (positioning sensor; metres from the left wall)."),
@@ -245,6 +277,61 @@ PRIMITIVES: dict[str, Primitive] = {
 }
 
 
+ACTIONS: dict[str, Primitive] = {
+    p.name: p
+    for p in [
+        _p("pick_up", "action", [("kind", "item", True)], "none",
+           "A robot that carries nothing takes the item under its centre (the nearest to it, of "
+           "that kind with `pick_up(food)`); it carries it from the next tick."),
+        _p("drop", "action", [("in", "place", True)], "none",
+           "A robot that carries an item puts it down: in the nest it is delivered (and respawns "
+           "or is gone, as its kind says), elsewhere it lies where the robot stands. "
+           "`drop(in: nest)`: only robots in the nest drop."),
+    ]
+}
+"""Actions on the world, written as statements (``pick_up``, ``drop(in: nest)``). The robots
+that run one in a tick act together after the control step (``runtime.sim.interpreter``)."""
+
+
+METRICS: dict[str, Primitive] = {
+    p.name: p
+    for p in [
+        _p("delivered", "metric", [("kind", "item", True)], "number",
+           "Items (of that kind) delivered to the nest so far."),
+        _p("available", "metric", [("kind", "item", True)], "number", "Items (of that kind) on the floor now."),
+        _p("carried", "metric", [("kind", "item", True)], "number", "Items (of that kind) being carried now."),
+        _p("energy", "metric", [("per_item", "number", True), ("per_active_tick", "number", True)], "number",
+           "ARGoS foraging's score: per_item (1000) x items delivered - per_active_tick (1) x "
+           "robot-ticks spent active (alive, in a state not marked `idle`), so far."),
+        _p("largest_cluster", "metric", [("within", "length")], "number",
+           "Robots in the largest group when robots whose centres are at most `within` apart are linked."),
+        _p("mean_nn_distance", "metric", [], "length", "The mean distance from a robot to its nearest neighbour."),
+        _p("min_nn_distance", "metric", [], "length", "The smallest distance between two robots."),
+        _p("order", "metric", [], "number",
+           "The polarisation order parameter: |mean of the robots' unit heading vectors| (1: all aligned)."),
+        _p("in_state", "metric", [("state", "state")], "number", "Robots in that state."),
+        _p("active", "metric", [], "number", "Alive robots in states not marked `idle`."),
+    ]
+}
+"""The swarm's built-in measures, for ``metric`` declarations: the names and arguments of
+``runtime.sim.swarm_metrics.BUILTINS``. Failed robots leave every one of them."""
+
+
+AGGREGATES: dict[str, Primitive] = {
+    p.name: p
+    for p in [
+        _p("sum", "aggregate", [("of", "robot")], "robot", "The sum over the alive robots of a value of each."),
+        _p("mean", "aggregate", [("of", "robot")], "robot", "The mean over the alive robots of a value of each."),
+        _p("min", "aggregate", [("of", "robot")], "robot", "The smallest value of a robot's among the alive ones."),
+        _p("max", "aggregate", [("of", "robot")], "robot", "The largest value of a robot's among the alive ones."),
+        _p("count", "aggregate", [("of", "robot")], "number", "How many alive robots a condition holds for."),
+    ]
+}
+"""Aggregates of a value of each robot, for ``metric`` declarations: ``mean(clock)``,
+``count(carrying)``. ``min`` and ``max`` with one argument are these; with two, the
+primitives."""
+
+
 # Parameters the runtime itself reads, by name, when a behaviour declares them: the robot's
 # configuration (ARGoS's wheel-turning and diffusion settings). Defaults are Table I's.
 ROBOT_PARAMETERS: dict[str, tuple[str, float, str]] = {
@@ -271,16 +358,17 @@ ROBOT_RANGES: dict[str, tuple[float, float]] = {  # (low, high); hard_turn_angle
 
 def written_positionally(prim: Primitive, index: int) -> bool:
     """Whether argument ``index`` of ``prim`` is written without its name: a required one, and a
-    `where` that comes first (``received.any(formed)``); other optional ones are named."""
+    `where` or an item kind that comes first (``received.any(formed)``, ``carrying(food)``);
+    other optional ones are named."""
     arg = prim.args[index]
-    return not arg.optional or (index == 0 and arg.name == "where")
+    return not arg.optional or (index == 0 and (arg.name == "where" or arg.type == "item"))
 
 
 def reserved(name: str) -> bool:
     """Whether ``name`` is a primitive's and cannot be declared: one written as a bare name. A
     primitive that needs arguments is only ever called (``round(x)``), so its name stays free
     for the behaviour's own (a `var round` is read as ``round``)."""
-    prim = PRIMITIVES.get(name)
+    prim = PRIMITIVES.get(name) or ACTIONS.get(name)
     return prim is not None and prim.arity[0] == 0
 
 

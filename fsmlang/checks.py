@@ -140,7 +140,7 @@ def message_traffic(graph: m.StateGraph, usage: Usage):
         return
     for f in graph.message.fields:
         written, read = f.name in usage.field_writes, f.name in usage.field_reads
-        if written and not read:
+        if written and not read and f.name not in graph.record:  # a recorded field is for the trace
             yield Diagnostic("W504", f"`{f.name}` is sent but no robot reads it", _span(f.location),
                              f"read it with received.any({f.name} ...) or remove it")
         elif read and not written:

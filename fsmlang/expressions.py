@@ -64,10 +64,19 @@ class _Expansion(Exception):
     """Raised out of a definition or action block that expands too far (reported once)."""
 
 
+SWARM_PRIMITIVES = ("time", "swarm_size")
+"""Robot primitives that are one value for the whole swarm: a metric may read them."""
+
+
 class Expressions:
     """Expression typing, mixed into :class:`fsmlang.builder.Builder`."""
 
     # the builder sets these up (see Builder.__init__)
+    # None: a robot's expression; "metric": a metric's (the swarm's; robots' values only inside
+    # an aggregate); "stop": `stop when` (a robot's, which may read the metrics)
+    swarm_mode: str | None = None
+    current_metric: str | None = None  # the metric being typed: its name may be its built-in's
+    metric_types: dict
     scopes: list
     message_context: int
     next_context: int
@@ -198,9 +207,23 @@ class Expressions:
             return _Typed(m.Const(type="target", targets=(name,)), t.TARGET)
         if name in self.enum_members:
             return _const(t.NUMBER, float(self.enum_members[name]))
+        if self.kinds.get(name) == "metric" and len(e.parts) == 1 and not (
+                name == self.current_metric and name in catalogue.METRICS):  # metric order = order
+            return self._metric_ref(name, e.span, const)
+        if self.swarm_mode == "metric" and not const and len(e.parts) == 1 and (
+                name not in self.claimed or name == self.current_metric):
+            if name in catalogue.METRICS:
+                return self._measure(catalogue.METRICS[name], s.Call(e, (), e.span))
+            if name in catalogue.AGGREGATES:
+                return self._aggregate(catalogue.AGGREGATES[name], s.Call(e, (), e.span))
+        if self.swarm_mode == "metric" and not const and (name in self.vars or name in self.fields):
+            self.error("E412", f"`{name}` is each robot's own; a metric is a number of the whole swarm",
+                       e.span, f"aggregate it over the robots: mean({name}), min({name}), max({name}), "
+                               f"sum({name}), count(...)")
+            return _ERR
         if const:
             if name in self.vars or name in self.fields or name in catalogue.PRIMITIVES \
-                    or self.kinds.get(name) in ("variable", "message field"):
+                    or self.kinds.get(name) in ("variable", "message field", "metric"):
                 self.error("E408", f"`{name}` changes at run time; here only constants may appear", e.span,
                            "use parameters and literals")
                 return _ERR
@@ -230,7 +253,9 @@ class Expressions:
                            f"{name}` above this line")
             return _ERR
         known = list(self.params) + list(self.vars) + list(self.fields) + list(palette.TARGET_INDEX) \
-            + list(catalogue.PRIMITIVES) + list(self.definitions)
+            + list(catalogue.PRIMITIVES) + list(self.definitions) + list(self.metric_types)
+        if self.swarm_mode == "metric":
+            known += list(catalogue.METRICS)
         suggestion = _suggest(name, known)
         colour = _suggest(name, palette.TARGET_INDEX)
         if self.colour_context and (colour or not suggestion):
@@ -330,11 +355,180 @@ class Expressions:
         return body
 
     # ---- calls ---------------------------------------------------------------------------------
+    def bind_arguments(self, prim: catalogue.Primitive, given, span: s.Span) -> dict[str, s.Argument] | None:
+        """The arguments of a call of ``prim`` by name (positional ones in order, then keywords);
+        None, reported, for too many, an unknown or repeated keyword, or a missing one."""
+        name = prim.name
+        bound: dict[str, s.Argument] = {}
+        positional = [a for a in given if a.keyword is None]
+        if len(positional) > len(prim.args):
+            self.error("E402", f"`{name}` takes {_arity_text(prim)}, given {len(given)}", span,
+                       f"signature: {signature(prim)}")
+            return None
+        for arg, spec in zip(positional, prim.args):
+            bound[spec.name] = arg
+        names = {a.name for a in prim.args}
+        for arg in given:
+            if arg.keyword is None:
+                continue
+            if arg.keyword not in names:
+                self.error("E207", f"`{name}` has no argument `{arg.keyword}`", arg.span,
+                           f"signature: {signature(prim)}")
+                return None
+            if arg.keyword in bound:
+                self.error("E207", f"argument `{arg.keyword}` is given twice", arg.span)
+                return None
+            bound[arg.keyword] = arg
+        missing = [a.name for a in prim.args if not a.optional and a.name not in bound]
+        if missing:
+            self.error("E402", f"`{name}` needs {_arity_text(prim)}; missing `{'`, `'.join(missing)}`", span,
+                       f"signature: {signature(prim)}")
+            return None
+        return bound
+
+    def name_argument(self, prim: catalogue.Primitive, spec: catalogue.Arg, arg: s.Argument) -> m.Const | None:
+        """An argument written as a bare name (``catalogue.NAME_ARGS``): an item kind, a state or
+        a place, as a ``Const`` of that type; None, reported, for anything else."""
+        value = arg.value
+        examples = {"item": f"{prim.name}(food)", "state": f"{prim.name}(Resting)",
+                    "place": f"{prim.name}(in: nest)"}
+        what = {"item": "the name of an item kind, as the arena's [[items]] name it",
+                "state": "the name of one of the behaviour's states",
+                "place": "`nest` or `anywhere`"}[spec.type]
+        if not (isinstance(value, s.Name) and len(value.parts) == 1):
+            self.error("E403", f"`{spec.name}` of `{prim.name}` must be {what}", value.span,
+                       f"e.g. {examples[spec.type]}")
+            return None
+        word = value.parts[0]
+        if spec.type == "state" and word not in getattr(self, "state_names", {}):
+            self.error("E200", f"no state named `{word}`", value.span,
+                       _suggest(word, getattr(self, "state_names", {})) or "name one of the behaviour's states")
+            return None
+        if spec.type == "place" and word not in catalogue.PLACES:
+            self.error("E403", f"`{spec.name}` of `{prim.name}` must be {what}, not `{word}`", value.span,
+                       f"e.g. {examples['place']}")
+            return None
+        return m.Const(type=spec.type, targets=(word,))
+
+    def _integer_argument(self, prim, spec, typed: _Typed, span) -> bool:
+        """Whether ``typed`` is a constant integer in ``spec.integer`` (reported if not)."""
+        low, high = spec.integer
+        choices = ", ".join(str(k) for k in range(low, high + 1))
+        if typed.const is None or isinstance(typed.const, bool):
+            self.error("E408", f"`{spec.name}` of `{prim.name}` must be a constant: {choices}", span,
+                       f"e.g. {prim.name}({low})")
+            return False
+        value = typed.const
+        if not (math.isfinite(value) and value == int(value) and low <= value <= high):
+            self.error("E411", f"`{spec.name}` of `{prim.name}` is {value:g}: it is one of {choices}", span,
+                       f"the foot-bot has {high - low + 1} of them")
+            return False
+        return True
+
+    def _measure(self, prim: catalogue.Primitive, e: s.Call) -> _Typed:
+        """A swarm built-in (``catalogue.METRICS``) in a metric: its arguments are constants."""
+        bound = self.bind_arguments(prim, e.args, e.span)
+        if bound is None:
+            return _ERR
+        args: dict[str, m.Expr] = {}
+        for spec in prim.args:
+            if spec.name not in bound:
+                continue
+            arg = bound[spec.name]
+            if spec.type in catalogue.NAME_ARGS:
+                value = self.name_argument(prim, spec, arg)
+                if value is None:
+                    return _ERR
+                args[spec.name] = value
+                continue
+            typed = self.expr(arg.value, const=True)
+            if typed.type.kind == "error":
+                return _ERR
+            expected = catalogue.type_of(spec.type)
+            if not expected.accepts(typed.type):
+                hint = f"give the number a unit, e.g. {_UNIT_EXAMPLES[expected.name]}" \
+                    if typed.type == t.NUMBER and expected.name in _UNIT_EXAMPLES else f"signature: {signature(prim)}"
+                self.error("E403", f"`{spec.name}` of `{prim.name}` must be {expected}, not {typed.type}",
+                           arg.value.span, hint)
+                return _ERR
+            value = typed.const
+            if spec.type == "length" and not (math.isfinite(value) and 0 < value <= 1000):
+                self.error("E411", f"`{spec.name}` of `{prim.name}` is {t.format_quantity(value, typed.type)}: "
+                                   "it must be above 0 and at most 1 km", arg.value.span, "e.g. within: 30cm")
+                return _ERR
+            if spec.type == "number" and not (math.isfinite(value) and abs(value) <= 1e12):
+                self.error("E411", f"`{spec.name}` of `{prim.name}` is {value:g}: a finite number of at "
+                                   "most 1e12", arg.value.span, "e.g. per_item: 1000")
+                return _ERR
+            args[spec.name] = typed.expr
+        result = catalogue.type_of(prim.result)
+        return _Typed(m.Measure(type=result.name, name=prim.name, args=args), result)
+
+    def _aggregate(self, prim: catalogue.Primitive, e: s.Call) -> _Typed:
+        """``sum(x)`` ... ``count(c)`` in a metric: ``x`` is a value of each robot."""
+        bound = self.bind_arguments(prim, e.args, e.span)
+        if bound is None:
+            return _ERR
+        arg = bound["of"]
+        saved, self.swarm_mode = self.swarm_mode, None
+        try:
+            typed = self.expr(arg.value)
+        finally:
+            self.swarm_mode = saved
+        kind = typed.type.kind
+        if kind == "error":
+            return _ERR
+        if prim.name == "count":
+            if kind != "bool":
+                self.error("E403", f"`count` counts the robots a condition holds for, not {typed.type}",
+                           arg.value.span, "e.g. count(carrying), count(clock > 2s)")
+                return _ERR
+            result = t.NUMBER
+        elif kind == "bool" and prim.name in ("sum", "mean"):
+            result = t.NUMBER  # true counts 1: mean(carrying) is the share that carries
+        elif kind != "quantity":
+            self.error("E403", f"`{prim.name}` of {typed.type}: it aggregates numbers and quantities",
+                       arg.value.span, f"e.g. {prim.name}(position.x)")
+            return _ERR
+        else:
+            result = typed.type
+        return _Typed(m.Aggregate(type=result.name, how=prim.name, of=typed.expr), result)
+
+    def _metric_ref(self, name: str, span: s.Span, const: bool) -> _Typed:
+        """A declared metric read by name: in `stop when` and in the metrics after it."""
+        if const:
+            self.error("E408", f"`{name}` is measured at run time; here only constants may appear", span,
+                       "use parameters and literals")
+            return _ERR
+        if self.swarm_mode is None:
+            self.error("E412", f"`{name}` is a metric of the whole swarm: robots cannot read it", span,
+                       "read it in `stop when` or in another `metric`; a robot knows only what it senses")
+            return _ERR
+        type_ = self.metric_types.get(name)
+        if type_ is None:
+            if name not in self.broken:
+                self.error("E204", f"metric `{name}` is used before its declaration (line "
+                                   f"{self.claimed[name].line})", span,
+                           "metrics are measured in order: move this one below it")
+            return _ERR
+        return _Typed(m.Ref(type=type_.name, scope="metric", name=name), type_)
+
     def _call(self, e: s.Call, const, message):
         name = e.callee.dotted
         if name in self.definitions:
             return self._expand_definition(name, e.args, e.span, const, message)
+        if self.swarm_mode == "metric" and not const:
+            if name in catalogue.METRICS:
+                return self._measure(catalogue.METRICS[name], e)
+            if name in catalogue.AGGREGATES and (name not in ("min", "max") or len(e.args) == 1):
+                return self._aggregate(catalogue.AGGREGATES[name], e)
         prim = catalogue.PRIMITIVES.get(name)
+        if prim is not None and self.swarm_mode == "metric" and prim.fold is None \
+                and name not in SWARM_PRIMITIVES and not const:
+            self.error("E412", f"`{name}` is each robot's own; a metric is a number of the whole swarm",
+                       e.span, f"aggregate it over the robots: mean({name}), min(...), max(...), "
+                               "sum(...), count(...)")
+            return _ERR
         if prim is None:
             self.error("E206", f"no primitive named `{name}`", e.callee.span,
                        _suggest(name, list(catalogue.PRIMITIVES) + list(self.definitions))
@@ -350,30 +544,8 @@ class Expressions:
                        f"e.g. received.count(where: {name} < 30cm)" if name == "sender.range"
                        else f"e.g. received.mean({name})")
             return _ERR
-        bound: dict[str, s.Argument] = {}
-        positional = [a for a in e.args if a.keyword is None]
-        if len(positional) > len(prim.args):
-            self.error("E402", f"`{name}` takes {_arity_text(prim)}, given {len(e.args)}", e.span,
-                       f"signature: {signature(prim)}")
-            return _ERR
-        for arg, spec in zip(positional, prim.args):
-            bound[spec.name] = arg
-        names = {a.name for a in prim.args}
-        for arg in e.args:
-            if arg.keyword is None:
-                continue
-            if arg.keyword not in names:
-                self.error("E207", f"`{name}` has no argument `{arg.keyword}`", arg.span,
-                           f"signature: {signature(prim)}")
-                return _ERR
-            if arg.keyword in bound:
-                self.error("E207", f"argument `{arg.keyword}` is given twice", arg.span)
-                return _ERR
-            bound[arg.keyword] = arg
-        missing = [a.name for a in prim.args if not a.optional and a.name not in bound]
-        if missing:
-            self.error("E402", f"`{name}` needs {_arity_text(prim)}; missing `{'`, `'.join(missing)}`", e.span,
-                       f"signature: {signature(prim)}")
+        bound = self.bind_arguments(prim, e.args, e.span)
+        if bound is None:
             return _ERR
         args: dict[str, m.Expr] = {}
         typed_args: dict[str, _Typed] = {}
@@ -384,6 +556,13 @@ class Expressions:
             if spec.name not in bound:
                 continue
             arg = bound[spec.name]
+            if spec.type in catalogue.NAME_ARGS:
+                value = self.name_argument(prim, spec, arg)
+                if value is None:
+                    failed = True
+                else:
+                    args[spec.name] = value
+                continue
             if spec.type == "pred":
                 typed = self.message_expr(arg.value)
                 if typed.type.kind not in ("bool", "error"):
@@ -430,6 +609,9 @@ class Expressions:
                             hint = f"give the number a unit, e.g. {_UNIT_EXAMPLES[expected.name]}"
                         self.error("E403", f"`{spec.name}` of `{name}` must be {expected}, not {typed.type}",
                                    arg.value.span, hint)
+                        failed = True
+                    elif spec.integer is not None and typed.type.kind != "error" \
+                            and not self._integer_argument(prim, spec, typed, arg.value.span):
                         failed = True
             args[spec.name] = typed.expr
             typed_args[spec.name] = typed

@@ -3,8 +3,10 @@
 Everything the runtime needs and nothing it must re-derive: parameter defaults in SI units,
 message fields with byte offsets and scales, states with LED colour, motion and hooks,
 transitions in evaluation order with typed guards and actions. Expressions are trees of
-``Const``/``Ref``/``Call``/``Unary``/``Binary``/``Cond`` whose ``type`` is the checked type
-name (see ``fsmlang.types``).
+``Const``/``Ref``/``Call``/``Unary``/``Binary``/``Cond``/``Let`` whose ``type`` is the checked
+type name (see ``fsmlang.types``); a ``metric`` declaration's expression may also hold
+``Measure`` (a swarm built-in) and ``Aggregate`` (sum ... count of a value of each robot), and
+read other metrics (``Ref`` of scope ``metric``), as ``stop when`` may.
 """
 
 from __future__ import annotations
@@ -40,8 +42,10 @@ class Const(Node):
 class Ref(Node):
     kind: Literal["ref"] = "ref"
     type: str
-    # received: the sender's field value; local: a value bound by `let` (the Let or Bind of `slot`)
-    scope: Literal["param", "var", "field", "received", "local"]
+    # received: the sender's field value; local: a value bound by `let` (the Let or Bind of `slot`);
+    # metric: a declared metric's value this tick (the same for every robot; in `stop when` and
+    # in metrics only)
+    scope: Literal["param", "var", "field", "received", "local", "metric"]
     name: str
     slot: int = 0  # for locals: the binding's slot, unique in the graph
 
@@ -87,7 +91,27 @@ class Let(Node):
     body: Expr
 
 
-Expr = Annotated[Const | Ref | Call | Unary | Binary | Cond | Let, Field(discriminator="kind")]
+class Measure(Node):
+    """A swarm metric's built-in (``fsmlang.catalogue.METRICS``, ``runtime.sim.swarm_metrics``),
+    in a ``metric`` declaration. Its arguments are constants: numbers and lengths in SI, item
+    kinds and state names as ``Const`` of type ``item`` / ``state`` with the name in ``targets``."""
+    kind: Literal["measure"] = "measure"
+    type: str
+    name: str
+    args: dict[str, Expr] = {}
+
+
+class Aggregate(Node):
+    """``sum(x)``, ``mean(x)``, ``min(x)``, ``max(x)``, ``count(c)`` over the alive robots, in a
+    ``metric`` declaration: ``of`` is a value of each robot (typed as the robot's own)."""
+    kind: Literal["aggregate"] = "aggregate"
+    type: str
+    how: Literal["sum", "mean", "min", "max", "count"]
+    of: Expr
+
+
+Expr = Annotated[Const | Ref | Call | Unary | Binary | Cond | Let | Measure | Aggregate,
+                 Field(discriminator="kind")]
 
 
 # ---- actions ----------------------------------------------------------------------------------
@@ -116,7 +140,17 @@ class Bind(Node):
     value: Expr
 
 
-Action = Annotated[Assign | If | Bind, Field(discriminator="kind")]
+class Act(Node):
+    """An action on the world (``fsmlang.catalogue.ACTIONS``): ``pick_up`` (``kind``: an item
+    kind, ``Const`` of type ``item``) or ``drop`` (``in``: ``Const`` of type ``place``,
+    ``nest`` or ``anywhere``). The robots that run it in a tick act together after the control
+    step."""
+    kind: Literal["act"] = "act"
+    name: Literal["pick_up", "drop"]
+    args: dict[str, Expr] = {}
+
+
+Action = Annotated[Assign | If | Bind | Act, Field(discriminator="kind")]
 
 
 # ---- declarations -----------------------------------------------------------------------------
@@ -199,6 +233,17 @@ class Stop(Node):
     location: Location
 
 
+class Metric(Node):
+    """``metric NAME = EXPR``: a number about the whole swarm, evaluated after every control step
+    (in declared order, so a metric may read the ones before it), reported in the run's summary
+    and trace and readable in ``stop when``."""
+    name: str
+    type: str
+    expr: Expr
+    doc: str = ""
+    location: Location
+
+
 class StateGraph(Node):
     name: str
     doc: str = ""
@@ -212,6 +257,8 @@ class StateGraph(Node):
     transitions: tuple[Transition, ...]
     every_tick: tuple[Action, ...] = ()  # `every tick { ... }`: every robot, before its transitions
     stop: Stop | None = None  # None: the default rule (every robot terminal, or the path settled)
+    metrics: tuple[Metric, ...] = ()  # `metric NAME = ...`, in declared order
+    record: tuple[str, ...] = ()  # `record a, b`: variables and message fields the trace keeps
 
     def state(self, name: str) -> State:
         return next(s for s in self.states if s.name == name)
@@ -221,6 +268,6 @@ class StateGraph(Node):
         return next(s for s in self.states if s.initial)
 
 
-for _model in (Call, Unary, Binary, Cond, Let, If, Assign, Bind, Param, Variable, State, Transition, Stop,
-               StateGraph):
+for _model in (Call, Unary, Binary, Cond, Let, Measure, Aggregate, If, Assign, Bind, Act, Param, Variable,
+               State, Transition, Stop, Metric, StateGraph):
     _model.model_rebuild()

@@ -158,7 +158,8 @@ def _syntax_diagnostic(err: UnexpectedInput, path: str, text: str) -> Diagnostic
 
 _UNIT_AHEAD = re.compile(r"(cm/s|mm/s|m/s|deg/s|rad/s|mm|cm|ms|m|s|ticks|tick|deg|rad)(?![A-Za-z_0-9])")
 _SIMPLIFY = "simplify it, or compute part of it in an action: on tick { part = ... }"
-_TOP_LEVEL = ("state", "transition", "param", "var", "message", "include", "action", "every", "stop")
+_TOP_LEVEL = ("state", "transition", "param", "var", "message", "include", "action", "every", "stop",
+              "metric", "record")
 _LANGUAGE_CHARACTERS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_{}()[]:;,.@|=<>!+-*/#\"%")
 _FOREIGN = {
     "&": "write `and` (and `or`, `not`)",
@@ -171,7 +172,7 @@ _SCAN = re.compile(r'"(?:[^"\\\n]|\\.)*"|#[^\n]*|(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][
                    r'|[A-Za-z_][A-Za-z_0-9]*|[+\-]=|[=!<>]=|->|[()\[\]{},=]|[^\sA-Za-z_0-9]')
 _STATEMENT_WORDS = frozenset({"when", "led", "move", "on", "state", "transition", "param", "var", "message",
                               "include", "action", "every", "stop", "do", "priority", "path", "behavior",
-                              "fragment"})
+                              "fragment", "metric", "record", "pick_up", "drop"})
 _EXPRESSION_WORDS = frozenset({"then", "else", "and", "or", "not", "in", "if", "let"})
 _OPENS = {"(": "parentheses", "[": "brackets", "{": "blocks"}
 _CLOSES = {")": "(", "]": "[", "}": "{"}
@@ -442,6 +443,27 @@ class _Build(Transformer_NonRecursive):
 
     def stop_never(self, meta, c):
         return s.Stop(None, self._span(meta))
+
+    def metric(self, meta, c):
+        doc = _unquote(c[2]) if len(c) > 2 else ""
+        return s.MetricDecl(str(c[0]), c[1], doc, self._span(meta), self._tok(c[0]))
+
+    def record(self, meta, c):
+        names = tuple((str(t), self._tok(t)) for t in c if t.type == "NAME")
+        doc = next((_unquote(t) for t in c if t.type == "STRING"), "")
+        return s.RecordDecl(names, doc, self._span(meta))
+
+    def _world_action(self, name, meta, c):
+        span = self._span(meta)
+        name_span = s.Span(self.path, span.line, span.column, span.line, span.column + len(name))
+        args = tuple(c[0]) if c and c[0] is not None else ()
+        return s.WorldAction(name, args, span, name_span)
+
+    def pick_up(self, meta, c):
+        return self._world_action("pick_up", meta, c)
+
+    def drop(self, meta, c):
+        return self._world_action("drop", meta, c)
 
     def let_action(self, meta, c):
         return s.LetAction(str(c[0]), self._tok(c[0]), c[1], self._span(meta))

@@ -45,7 +45,37 @@ def expr_text(e: m.Expr, parent: int = 0) -> str:
     if isinstance(e, m.Let):
         text = f"let {e.name} = {expr_text(e.value)} in {expr_text(e.body)}"
         return f"({text})" if parent else text
+    if isinstance(e, m.Measure):
+        if not e.args:
+            return e.name
+        from fsmlang.catalogue import METRICS, written_positionally
+
+        spec = METRICS[e.name]
+        parts = [expr_text(e.args[a.name]) if written_positionally(spec, i) else f"{a.name}: {expr_text(e.args[a.name])}"
+                 for i, a in enumerate(spec.args) if a.name in e.args]
+        return f"{e.name}({', '.join(parts)})"
+    if isinstance(e, m.Aggregate):
+        return f"{e.how}({expr_text(e.of)})"
     raise TypeError(type(e))
+
+
+def action_text(a: m.Action) -> str:
+    """One action as it reads in source (an `if` on one line)."""
+    if isinstance(a, m.Assign):
+        return f"{a.target} {a.op} {expr_text(a.value)}"
+    if isinstance(a, m.Bind):
+        return f"let {a.name} = {expr_text(a.value)}"
+    if isinstance(a, m.Act):
+        if not a.args:
+            return a.name
+        (key, value), = a.args.items()
+        return f"{a.name}({expr_text(value) if key == 'kind' else f'{key}: {expr_text(value)}'})"
+    if isinstance(a, m.If):
+        text = f"if {expr_text(a.condition)} {{ {'; '.join(action_text(x) for x in a.then)} }}"
+        if a.otherwise:
+            text += f" else {{ {'; '.join(action_text(x) for x in a.otherwise)} }}"
+        return text
+    raise TypeError(type(a))
 
 
 def led_colours(e: m.Expr) -> list[str]:

@@ -138,7 +138,16 @@ class Do:
     span: Span
 
 
-Action = Assign | If | LetAction | Do
+@dataclass(frozen=True, slots=True)
+class WorldAction:
+    """``pick_up``, ``pick_up(food)``, ``drop``, ``drop(in: nest)``: an action on the world."""
+    name: str  # "pick_up" | "drop"
+    args: tuple[Argument, ...]
+    span: Span
+    name_span: Span
+
+
+Action = Assign | If | LetAction | Do | WorldAction
 
 
 # ---- declarations -----------------------------------------------------------------------------
@@ -274,8 +283,26 @@ class Stop:
     span: Span
 
 
+@dataclass(frozen=True, slots=True)
+class MetricDecl:
+    """``metric NAME = EXPR "doc"``: a number about the whole swarm, measured every tick."""
+    name: str
+    value: Expr
+    doc: str
+    span: Span
+    name_span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class RecordDecl:
+    """``record a, b "doc"``: variables and message fields each robot's trace keeps."""
+    names: tuple[tuple[str, Span], ...]
+    doc: str
+    span: Span
+
+
 Declaration = (Include | ParamDecl | VarDecl | MessageDecl | StateDecl | TransitionDecl | Definition
-               | ActionBlock | EveryTick | Stop)
+               | ActionBlock | EveryTick | Stop | MetricDecl | RecordDecl)
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,7 +15,7 @@ from fsmlang.printer import led_colours
 
 ROOT = Path(__file__).resolve().parent.parent
 BEHAVIORS = sorted((ROOT / "behaviors").glob("*.fsm"))
-FRAGMENTS = sorted((ROOT / "behaviors").glob("*/*.fsm"))
+FRAGMENTS = sorted((ROOT / "behaviors" / "common").glob("*.fsm"))  # behaviors/library: tests/test_library.py
 
 # Table I / Fig. 5: state -> LED colour (the colour a settled robot shows).
 TA_STATES = {

@@ -190,7 +190,7 @@ def test_a_new_statement_keyword_needs_no_layout_rule():
     g = fmt.grammar()
     assert {"STATE", "TRANSITION", "PARAM", "VAR", "MESSAGE", "INCLUDE", "LED", "MOVE", "ON"} <= g.keyword_starts
     assert {"NAME", "IF"} <= g.statement_first and not {"NAME", "IF"} & g.keyword_starts
-    assert g.callable_keywords == {"ENUM"}
+    assert g.callable_keywords == {"ENUM", "PICK_UP", "DROP"}
 
 
 def test_the_formatter_refuses_to_change_a_token(monkeypatch):

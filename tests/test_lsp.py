@@ -689,6 +689,73 @@ async def test_document_symbols_of_the_reuse_constructs(session: Session, root: 
     assert order.index("crowded") < order.index("note") < order.index("every tick") < order.index("Exploring")
 
 
+# The world and the swarm: `metric`, `record`, `pick_up`, `drop`.
+WORLD = '''behavior gather "picks food up and brings it home"
+
+var trips = 0 "deliveries made"
+
+message Data[1] {
+  busy: flag @ 0 "carries food"
+}
+
+metric home = delivered(food) "items in the nest"
+metric share = home / swarm_size
+
+record trips, busy
+
+stop when share > 2
+
+state Seeking initial "looks for food" {
+  led green
+  move diffuse
+  on tick { pick_up(food) }
+}
+
+state Homing "brings it home" {
+  led blue
+  move toward_light
+  on tick { drop(in: nest); busy = carrying }
+}
+
+transition found: Seeking -> Homing when carrying(food)
+transition home: Homing -> Seeking when not carrying then { trips += 1 }
+'''
+
+
+@session_test
+async def test_the_world_and_metric_constructs(session: Session, root: Path):
+    folder = root.parent / "world"
+    folder.mkdir(exist_ok=True)
+    (folder / "main.fsm").write_text(WORLD, encoding="utf-8")
+    u = session.open(folder / "main.fsm")
+    assert await session.diagnostics(u, 1) == []
+    decl, use = line_of(WORLD, "metric home"), line_of(WORLD, "metric share")
+    # A metric, where another uses it: its declaration, its formula and doc on hover.
+    (loc,) = await session.definition(u, utf16(WORLD, use, "home"))
+    assert loc.range.start == utf16(WORLD, decl, "home")
+    text = (await session.hover(u, utf16(WORLD, use, "home"))).contents.value
+    assert "metric home = delivered(food)" in text and "items in the nest" in text
+    refs = await session.references(u, utf16(WORLD, decl, "home"))
+    assert sorted(r.range.start.line for r in refs) == [decl, use]
+    # `record` names a variable and a message field.
+    record = line_of(WORLD, "record trips")
+    (loc,) = await session.definition(u, utf16(WORLD, record, "trips"))
+    assert loc.range.start.line == line_of(WORLD, "var trips")
+    (loc,) = await session.definition(u, utf16(WORLD, record, "busy"))
+    assert loc.range.start.line == line_of(WORLD, "busy: flag")
+    # The world's actions and the keywords say what they do.
+    text = (await session.hover(u, utf16(WORLD, line_of(WORLD, "pick_up(food)"), "pick_up"))).contents.value
+    assert "takes the item under its centre" in text
+    text = (await session.hover(u, utf16(WORLD, line_of(WORLD, "drop(in: nest)"), "drop"))).contents.value
+    assert "delivered" in text
+    text = (await session.hover(u, utf16(WORLD, line_of(WORLD, "drop(in: nest)"), "in"))).contents.value
+    assert "argument `in" in text and "drop" in text
+    text = (await session.hover(u, utf16(WORLD, decl, "metric"))).contents.value
+    assert "whole swarm" in text
+    symbols = {s.name: s for s in await session.symbols(u)}
+    assert symbols["home"].kind == lsp.SymbolKind.Property and symbols["home"].detail == "items in the nest"
+
+
 @session_test
 async def test_the_shipped_path_formation_fragment(session: Session, root: Path):
     """behaviors/common/path_formation.fsm: its definitions and action blocks, and an action

@@ -62,7 +62,8 @@ def test_every_primitive_runs_on_empty_percepts():
     ctx = ctx_for(p)
     values = {"target": bit(RED), "a": 1.0, "b": 2.0, "x": 1.5, "p": 0.5, "low": 0.0, "high": 1.0,
               "where": np.zeros(0, bool), "of": np.zeros(0), "distance": 0.5, "n": 2.0,
-              "spread": 0.1, "within": 0.5, "side": 1.0, "y": 0.5, "v": np.ones((3, 2))}
+              "spread": 0.1, "within": 0.5, "side": 1.0, "y": 0.5, "v": np.ones((3, 2)),
+              "sensor": 2, "kind": "food"}
     for name, prim in PRIMITIVES.items():
         args = {a.name: values[a.name] for a in prim.args}
         if name == "align":

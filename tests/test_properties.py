@@ -348,6 +348,8 @@ def typed(draw, type_: str, depth: int = 0, message: bool = False, variables: bo
             value = draw(typed(quantity, depth + 1, False, variables))
         elif arg.type == "motion":
             value = draw(typed("vector", depth + 1, False, variables))
+        elif arg.type == "item":  # an item kind: the generated runs use an arena that has it
+            value = "food"
         else:
             value = draw(typed(arg.type if arg.type in QUANTITIES or arg.type in ("bool", "target") else "number",
                                depth + 1, False, variables))
@@ -362,7 +364,7 @@ def typed(draw, type_: str, depth: int = 0, message: bool = False, variables: bo
 def actions(draw, depth: int = 0):
     out = []
     for _ in range(draw(st.integers(1, 3))):
-        kind = draw(st.sampled_from(["assign", "assign", "field", "if", "let", "do"]))
+        kind = draw(st.sampled_from(["assign", "assign", "field", "if", "let", "do", "world"]))
         if kind == "do" and depth:
             kind = "assign"  # `nudge` itself is drawn at depth 1: it must not run itself
         if kind == "if" and depth < 2:
@@ -378,6 +380,9 @@ def actions(draw, depth: int = 0):
             out.append(f"let k{depth}_{len(out)} = {draw(typed('number', 1))}")
         elif kind == "do":
             out.append("do nudge")
+        elif kind == "world":
+            out.append(draw(st.sampled_from(["pick_up", "pick_up(food)", "drop", "drop(in: nest)",
+                                             "drop(in: anywhere)"])))
         else:
             type_ = draw(st.sampled_from(sorted(VARS)))
             op = draw(st.sampled_from(["=", "+="])) if type_ in QUANTITIES else "="
@@ -396,7 +401,13 @@ def controllers(draw):
     lines.append(f"action nudge {{ vn = vn + crowd; {'; '.join(draw(actions(1)))} }}")
     if draw(st.booleans()):
         lines.append(f"every tick {{ {'; '.join(draw(actions()))} }}")
-    lines.append(draw(st.sampled_from(["", "stop never", f"stop when {draw(typed('bool', 1))}"])))
+    metric = draw(st.sampled_from(["largest_cluster(within: pl)", "delivered(food)", "energy", "order",
+                                   f"mean({draw(typed('number', 1))})", f"count({draw(typed('bool', 1))})",
+                                   f"min_nn_distance / 1m + max({draw(typed('number', 1))})"]))
+    lines.append(f"metric gm = {metric}")
+    lines.append("record vn, fb")
+    lines.append(draw(st.sampled_from(["", "stop never", f"stop when {draw(typed('bool', 1))}",
+                                       f"stop when gm > 2 or {draw(typed('bool', 1))}"])))
     states = ["A", "B", "C"][: draw(st.integers(1, 3))]
     for i, name in enumerate(states):
         motion = draw(typed("vector"))
@@ -420,11 +431,13 @@ def controllers(draw):
 
 
 def _simulate_generated(text: str):
+    from runtime.sim.arena import load_arena
+    from runtime.sim.interpreter import item_kinds
     from runtime.sim.simulate import trial
 
     compiled = load("generated.fsm", text)
     hypothesis_assume(compiled.ok)
-    arena = _arena()
+    arena = load_arena("foraging") if item_kinds(compiled.graph) else _arena()
     trial(compiled.graph, arena, robots=4, seed=1, max_ticks=50)
 
 

@@ -32,7 +32,7 @@ from fsmlang.editor import vocabulary
 from fsmlang.parser import parse
 
 # Kinds of declared names, and which of them a use of each kind may mean.
-VALUE_KINDS = ("param", "var", "field", "member", "definition")
+VALUE_KINDS = ("param", "var", "field", "member", "definition", "metric")
 LOCAL_KINDS = ("formal", "local")  # bound inside a declaration; a use of one names it (Use.local)
 USE_KINDS = {
     "state": ("state",),
@@ -40,6 +40,7 @@ USE_KINDS = {
     "call": ("definition",),  # f(x): a definition with parameters, else the primitive
     "do": ("action",),
     "assign": ("var", "field"),
+    "record": ("var", "field"),
     "field": ("field",),
     "include": ("file",),
 }
@@ -273,6 +274,14 @@ class _Indexer:
             self.symbol(f"stop {rule}", "stop", span, d, d.span)
             if d.condition is not None:
                 self.expr(d.condition)
+        elif isinstance(d, s.MetricDecl):
+            self.word("metric", d.span)
+            self.symbol(d.name, "metric", d.name_span, d, d.span)
+            self.expr(d.value)
+        elif isinstance(d, s.RecordDecl):
+            self.word("record", d.span)
+            for name, span in d.names:
+                self.use(name, "record", span)
 
     def formals(self, d, visible: s.Span) -> dict[str, Symbol]:
         """Symbols for the parameters of a definition or an action block: its scope."""
@@ -301,6 +310,10 @@ class _Indexer:
                 visible = _between(a.span.path, _end(a.span), end)
                 sym = self.symbol(a.name, "local", a.name_span, a, a.span, visible)
                 scope = {**scope, a.name: sym}
+            elif isinstance(a, s.WorldAction):
+                self.word(a.name, a.name_span, "world")
+                for value, colour in self.arguments(a.name, catalogue.ACTIONS.get(a.name), a.args):
+                    self.expr(value, colour, scope)
             elif isinstance(a, s.Do):
                 self.word("do", a.span)
                 self.use(a.name, "do", a.name_span)
@@ -651,6 +664,11 @@ class Project:
             facts = ("local value · computed here, for the rest of the block" if isinstance(d, s.LetAction)
                      else "local value (`let ... in`) · computed once, for what follows it")
             return head + "\n" + facts + where
+        if sym.kind == "metric":
+            head = f"```fsm\nmetric {d.name} = {_source(text, d.value.span)}\n```"
+            facts = ("swarm metric · measured over every robot after each control step; in the "
+                     "summary, the trace and `fsmlang plot`")
+            return head + "\n" + facts + (f"\n\n{d.doc}" if d.doc else "") + where
         if sym.kind == "every":
             return (f"```fsm\nevery {d.hook} {{ … }}\n```\n{_actions_count(d.actions)} every (alive) "
                     "robot runs at the start of every control step, whatever its state, before the "
@@ -933,6 +951,14 @@ WORDS = {
     ("stop", "when"): "`stop when COND`: the run ends after the step in which COND holds for every robot "
                       "that has not failed.",
     ("stop", "never"): "`stop never`: the run goes on until the tick cap (a controller that runs for ever).",
+    ("metric", ""): "`metric NAME = EXPR`: a number about the whole swarm (a built-in such as "
+                    "`delivered(food)` or `largest_cluster(within: 30cm)`, `sum`/`mean`/`min`/`max`/`count` "
+                    "of a robot's value, or arithmetic of them), measured after every control step; in "
+                    "the summary, the trace, `fsmlang plot` and `stop when`.",
+    ("record", ""): "`record a, b`: variables and message fields that the trace keeps for every robot "
+                    "and recorded tick (`extra.NAME` arrays).",
+    ("pick_up", "world"): f"`pick_up` or `pick_up(KIND)`: {catalogue.ACTIONS['pick_up'].doc}",
+    ("drop", "world"): f"`drop` or `drop(in: nest)`: {catalogue.ACTIONS['drop'].doc}",
 }
 
 
@@ -941,7 +967,7 @@ def _word_text(word: str, where: str = "") -> str:
 
 
 def _keyword_text(callee: str, name: str) -> str:
-    spec = catalogue.PRIMITIVES.get(callee)
+    spec = catalogue.PRIMITIVES.get(callee) or catalogue.ACTIONS.get(callee)
     arg = next((a for a in spec.args if a.name == name), None) if spec else None
     if arg is None:
         return f"`{name}`: `{callee}` has no such argument"

@@ -71,14 +71,14 @@ def _pygls() -> bool:
         "keyword": lsp.CompletionItemKind.Keyword, "colour": lsp.CompletionItemKind.Color,
         "type": lsp.CompletionItemKind.TypeParameter, "definition": lsp.CompletionItemKind.Value,
         "action": lsp.CompletionItemKind.Method, "formal": lsp.CompletionItemKind.Variable,
-        "local": lsp.CompletionItemKind.Variable,
+        "local": lsp.CompletionItemKind.Variable, "metric": lsp.CompletionItemKind.Property,
     })
     SYMBOL_KIND.update({
         "state": lsp.SymbolKind.Class, "transition": lsp.SymbolKind.Event, "param": lsp.SymbolKind.Constant,
         "var": lsp.SymbolKind.Variable, "message": lsp.SymbolKind.Struct, "field": lsp.SymbolKind.Field,
         "member": lsp.SymbolKind.EnumMember, "definition": lsp.SymbolKind.Function,
         "action": lsp.SymbolKind.Method, "formal": lsp.SymbolKind.TypeParameter,
-        "every": lsp.SymbolKind.Event, "stop": lsp.SymbolKind.Boolean,
+        "every": lsp.SymbolKind.Event, "stop": lsp.SymbolKind.Boolean, "metric": lsp.SymbolKind.Property,
     })
     return True
 
@@ -256,7 +256,7 @@ class _Fsm:
                 detail = edge + (f" priority {d.priority}" if d.priority is not None else "")
             elif sym.kind == "state":
                 detail = " ".join(m for m, _ in d.markers) or d.doc
-            elif sym.kind in ("param", "var", "field"):
+            elif sym.kind in ("param", "var", "field", "metric"):
                 detail = d.doc
             elif sym.kind in ("definition", "action"):
                 formals = f"({', '.join(n for n, _ in d.formals)})" if d.formals is not None else ""

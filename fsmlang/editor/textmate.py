@@ -44,7 +44,7 @@ def grammar() -> dict:
                       "2": {"name": "entity.name.function.transition.fsm"}}},
         {"match": r"\b(param|var)[ \t]+([A-Za-z_]\w*)",
          "captures": {"1": {"name": SCOPE_OF_CATEGORY["declaration"]}, "2": {"name": "variable.other.fsm"}}},
-        {"match": rf"\b(on)[ \t]+({'|'.join(v.hooks())})\b",
+        {"match": rf"\b(on|every)[ \t]+({'|'.join(v.hooks())})\b",
          "captures": {"1": {"name": SCOPE_OF_CATEGORY["declaration"]}, "2": {"name": "keyword.other.hook.fsm"}}},
     ]
     patterns += [{"name": SCOPE_OF_CATEGORY[kind], "match": v.words_pattern(words)}
@@ -53,7 +53,7 @@ def grammar() -> dict:
         {"name": PRIMITIVE_SCOPE, "match": v.words_pattern(v.primitives())},
         {"name": COLOUR_SCOPE, "match": v.words_pattern(v.colours())},
         {"name": "support.type.fsm", "match": v.words_pattern(v.type_names())},
-        {"name": "keyword.operator.fsm", "match": r"->|==|!=|<=|>=|\+=|-=|[<>=+\-*/|@]"},
+        {"name": "keyword.operator.fsm", "match": r"->|==|!=|<=|>=|\+=|-=|[<>=+\-*/%|@]"},
         {"name": "punctuation.separator.fsm", "match": r"[,;:.]"},
     ]
     return {

@@ -19,6 +19,19 @@ Semantics of one control step, for every robot (ARGoS's ControlStep):
    (a plain motion's length is the fraction of ``max_speed``, a velocity's the speed itself);
 5. message fields are encoded into the bytes it broadcasts (values saturate to the field's range).
 A robot that has failed does nothing: LED off, wheels still, nothing sent.
+6. the world actions (``pick_up``, ``drop``) the robots ran in their actions this step happen,
+   together, after it: every robot that dropped, then every robot that picked up (``pick_up``
+   before the ``pick_up(KIND)``s, these in alphabetical order of kind), one call of the world's
+   each (``World.drop``, ``World.pick_up``), whatever state each robot ran it in. A robot sees the
+   effect on the next tick's percepts (``carrying``, ``ground``).
+
+Beyond the robots: ``Program.metrics`` are the behaviour's ``metric`` declarations as
+:class:`~runtime.sim.swarm_metrics.MetricSpec`s (a built-in, an aggregate of a compiled robot
+expression, or any expression of them as a function of the tick's view), which the run's
+observer evaluates after every control step; ``stop when`` reads their values of this tick
+(``Run.metric_source``). ``Program.trace_record`` is the ``record`` declaration: name ->
+``(fn(view), dtype)`` for the trace. :meth:`Program.check_arena` refuses, before a run, an arena
+that lacks an item kind the behaviour names.
 
 Locals (``let``) live in ``Run.locals``: one array over robots per binding (its slot), written
 where the binding is evaluated and read by the expressions in its scope, also per received
@@ -28,15 +41,56 @@ row instead (``Run.message_locals``), read only by the predicate it is in.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
 from fsmlang import catalogue, palette
 from fsmlang import model as m
+from fsmlang.errors import FsmlangError
+from fsmlang.expressions import evaluate_constant
 from fsmlang.overrides import resolve_params
-from runtime.sim import kernels, primitives
+from runtime.sim import kernels, primitives, swarm_metrics
 from runtime.sim.steering import wheel_speeds
+
+
+class ArenaMismatch(FsmlangError):
+    """A behaviour that names what the arena does not have (an item kind): exit 2."""
+
+
+_NAMES = ("item", "place", "state")  # constants that stand for a name (catalogue.NAME_ARGS)
+
+
+def walk(node):
+    """Every model node in ``node`` (a node, or a tuple or dict of them), depth first."""
+    stack = [node]
+    while stack:
+        x = stack.pop()
+        if isinstance(x, m.Node):
+            yield x
+            stack.extend(getattr(x, f) for f in type(x).model_fields)
+        elif isinstance(x, tuple | list):
+            stack.extend(x)
+        elif isinstance(x, dict):
+            stack.extend(x.values())
+
+
+def item_kinds(graph: m.StateGraph) -> dict[str, m.Location]:
+    """Each item kind the behaviour names (``carrying(food)``, ``pick_up(food)``,
+    ``delivered(food)``), with the place of its first use."""
+    found: dict[str, m.Location] = {}
+    owners = [*graph.variables, *graph.states, *graph.transitions, *graph.metrics,
+              *([graph.stop] if graph.stop else [])]
+    for owner in owners:
+        for x in walk(owner):
+            if isinstance(x, m.Const) and x.type == "item":
+                found.setdefault(x.targets[0], owner.location)
+    for x in walk(graph.every_tick):
+        if isinstance(x, m.Const) and x.type == "item":
+            found.setdefault(x.targets[0], None)
+    return found
 
 
 def _target_mask(names) -> int:
@@ -133,11 +187,120 @@ class Program:
         self.stop_when = None
         if graph.stop is not None and graph.stop.when is not None:
             self.stop_when = self._expr(graph.stop.when)
+        self.metrics = [self._metric(x) for x in graph.metrics]  # for the run's Observer
+        self.trace_record = {name: self._recorded(name) for name in graph.record}
         for t_index, tr in enumerate(graph.transitions):
             guard = None if tr.guard is None else self._expr(tr.guard)
             actions = self._actions(tr.actions)
             for src in tr.sources:
                 self.states[self.state_index[src]].transitions.append((t_index, guard, actions))
+
+    def check_arena(self, arena) -> None:
+        """Refuse an arena without an item kind the behaviour names (``ArenaMismatch``)."""
+        have = [k.name for k in getattr(arena, "items", ())]
+        for kind, where in item_kinds(self.graph).items():
+            if kind not in have:
+                at = f" ({where.path}:{where.line})" if where is not None else ""
+                listed = ", ".join(have) or "none"
+                raise ArenaMismatch(
+                    f"behaviour `{self.graph.name}` names items `{kind}`{at}, but arena `{arena.name}` "
+                    f"has none (its items: {listed}); run it in an arena with [[items]] name = \"{kind}\"")
+
+    # ---- metrics and recording -----------------------------------------------------------------
+    def _metric(self, d: m.Metric) -> swarm_metrics.MetricSpec:
+        """A ``metric`` declaration as the observer's MetricSpec: a built-in as itself, an
+        aggregate of a compiled robot expression, anything else as a function of the view."""
+        e = d.expr
+        if isinstance(e, m.Measure):
+            return swarm_metrics.metric_spec(d.name, {"metric": e.name, **self._measure_args(e)},
+                                             f"metric {d.name}")
+        if isinstance(e, m.Aggregate):
+            return swarm_metrics.MetricSpec(d.name, e.how, {"of": self._per_robot(e.of)})
+        return swarm_metrics.MetricSpec(d.name, "value", {"of": self._swarm(e, {})})
+
+    def _measure_args(self, e: m.Measure) -> dict:
+        out = {}
+        for name, value in e.args.items():
+            if isinstance(value, m.Const) and value.type in _NAMES:
+                out[name] = value.targets[0]
+            else:
+                out[name] = float(evaluate_constant(value, self.params))
+        return out
+
+    def _per_robot(self, e):
+        """``fn(view) -> (N,)``: a robot expression for every robot, as the tick left them."""
+        fn = self._expr(e)
+        return lambda view: fn(view.run, view.run.everyone)
+
+    def _swarm(self, e, env: dict):
+        """Compile a metric's expression into ``fn(view) -> number | bool`` (NaN: undefined)."""
+        if isinstance(e, m.Const):
+            value = e.value
+            return lambda view: value
+        if isinstance(e, m.Ref):
+            name = e.name
+            if e.scope == "param":
+                return lambda view: view.run.params[name]
+            if e.scope == "metric":
+                return lambda view: _number(view.metrics.get(name))
+            slot = e.slot  # a local bound by a `let` of this expression
+            return lambda view: env[slot]
+        if isinstance(e, m.Let):
+            value, body, slot = self._swarm(e.value, env), self._swarm(e.body, env), e.slot
+
+            def bind(view):
+                env[slot] = value(view)
+                return body(view)
+
+            return bind
+        if isinstance(e, m.Unary):
+            inner = self._swarm(e.operand, env)
+            if e.op == "not":
+                return lambda view: not inner(view)
+            return lambda view: -inner(view)
+        if isinstance(e, m.Binary):
+            left, right = self._swarm(e.left, env), self._swarm(e.right, env)
+            if e.op == "and":
+                return lambda view: bool(left(view)) and bool(right(view))
+            if e.op == "or":
+                return lambda view: bool(left(view)) or bool(right(view))
+            op = {"+": np.add, "-": np.subtract, "*": np.multiply, "/": _divide, "%": _modulo,
+                  "==": np.equal, "!=": np.not_equal, "<": np.less, "<=": np.less_equal,
+                  ">": np.greater, ">=": np.greater_equal}[e.op]
+            return lambda view: _plain(op(left(view), right(view)))
+        if isinstance(e, m.Cond):
+            c, a, b = self._swarm(e.condition, env), self._swarm(e.then, env), self._swarm(e.otherwise, env)
+            return lambda view: a(view) if c(view) else b(view)
+        if isinstance(e, m.Measure):
+            spec = swarm_metrics.metric_spec(e.name, {"metric": e.name, **self._measure_args(e)}, f"metric {e.name}")
+            context = SimpleNamespace(state_index=dict(self.state_index), variables=set(self._var_types),
+                                      item_kinds=[])
+            measure = swarm_metrics.BUILTINS[e.name].make(dict(spec.args), context)
+            return lambda view: _number(measure(view))
+        if isinstance(e, m.Aggregate):
+            of, how = self._per_robot(e.of), e.how
+            return lambda view: _number(swarm_metrics.aggregate(how, of(view), view.world.alive))
+        if isinstance(e, m.Call):
+            if e.name == "time":
+                return lambda view: view.tick * view.run.ctx.config.tick
+            if e.name == "swarm_size":
+                return lambda view: float(view.run.n)
+            fold = catalogue.PRIMITIVES[e.name].fold
+            spec = catalogue.PRIMITIVES[e.name]
+            args = [self._swarm(e.args[a.name], env) for a in spec.args if a.name in e.args]
+            return lambda view: fold(*(float(a(view)) for a in args))
+        raise TypeError(type(e))
+
+    def _recorded(self, name: str):
+        """``(fn(view), dtype)`` for a recorded variable (its value) or message field (the value
+        it sends: rounded and saturated as encoded)."""
+        if name in self._var_types:
+            type_name = self._var_types[name]
+            dtype = "bool" if type_name == "bool" else "int16" if type_name == "colour" else "float32"
+            return (lambda view: view.run.vars[name]), dtype
+        f = self.fields[name]
+        dtype = "bool" if f.encoding == "flag" else "int16" if f.encoding == "enum" else "float32"
+        return (lambda view: view.run.sent(name)), dtype
 
     # ---- compilation -------------------------------------------------------------------------
     def _compile_state(self, i: int, s: m.State) -> CompiledState:
@@ -170,9 +333,14 @@ class Program:
                 value = palette.COLOUR_INDEX[e.targets[0]]
             elif e.type == "target":
                 value = _target_mask(e.targets)
+            elif e.type in _NAMES:  # an item kind, a place, a state: its name
+                value = e.targets[0]
             else:
                 value = e.value
             return lambda run, sel: value
+        if isinstance(e, m.Ref) and e.scope == "metric":  # in `stop when`: one value for all
+            name = e.name
+            return lambda run, sel: run.metric_value(name)
         if isinstance(e, m.Ref):
             name = e.name
             if e.scope == "local":
@@ -352,6 +520,15 @@ class Program:
         return run_all
 
     def _action(self, a):
+        if isinstance(a, m.Act):
+            arg = next(iter(a.args.values())).targets[0] if a.args else None
+            key = (a.name, arg)
+
+            def act(run, idx):
+                if idx.size:
+                    run.request(key, idx)
+
+            return act
         if isinstance(a, m.Bind):
             slot, key, type_name = a.slot, _local_key(a.slot), a.value.type
             value = self._target(a.value) if type_name == "target" else self._expr(a.value)
@@ -397,6 +574,16 @@ class Program:
     # ---- running -----------------------------------------------------------------------------
     def start(self, n: int, seed: int, ctx) -> Run:
         return Run(self, n, seed, ctx)
+
+
+def _number(value):
+    """A metric's value for arithmetic: None (undefined) is NaN."""
+    return math.nan if value is None else value
+
+
+def _plain(value):
+    """A numpy scalar as a Python one (a metric's value)."""
+    return value.item() if isinstance(value, np.generic) else value
 
 
 def _holds(value, robots: np.ndarray) -> np.ndarray:
@@ -455,6 +642,8 @@ class Run:
         self._payload = np.zeros((n, program.message_size), dtype=np.uint8)
         self._encoded: dict[str, int] = {}  # field -> the version its bytes in _payload encode
         self.mechanism = np.zeros(n, dtype=np.int8)
+        self.requests: dict[tuple, np.ndarray] = {}  # world actions of this step: key -> robots
+        self.metric_source = None  # the run's DeclaredMetrics (its values of this tick), if any
         self.transition_counts = np.zeros(len(program.labels), dtype=np.int64)
         self.fired = np.full(n, -1, dtype=np.int16)  # transition fired this tick, -1 none
         # Initial values: constants now; the others (sensors, random draws, other variables) at
@@ -477,6 +666,52 @@ class Run:
             store = self.locals[slot] = np.zeros(shape, dtype=np.float64 if _is_vector(type_name)
                                                  else _dtype(type_name))
         store[idx] = value
+
+    def request(self, key: tuple, idx: np.ndarray) -> None:
+        """Robots ``idx`` ran the world action ``key`` (``("pick_up", kind)``, ``("drop", place)``)."""
+        mask = self.requests.get(key)
+        if mask is None:
+            mask = self.requests[key] = np.zeros(self.n, dtype=bool)
+        mask[idx] = True
+
+    def act(self) -> None:
+        """The world actions of this step, together (see the module docstring, 6.)."""
+        requests, self.requests = self.requests, {}
+        world = self.ctx.world
+        if world is None or not requests:
+            return
+        anywhere = requests.get(("drop", None))
+        if anywhere is None:
+            anywhere = requests.get(("drop", "anywhere"))
+        elif ("drop", "anywhere") in requests:
+            anywhere = anywhere | requests[("drop", "anywhere")]
+        nest = requests.get(("drop", "nest"))
+        if anywhere is not None:
+            world.drop(anywhere, "anywhere")
+        if nest is not None:
+            world.drop(nest if anywhere is None else nest & ~anywhere, "nest")
+        kinds = sorted(k for name, k in requests if name == "pick_up" and k is not None)
+        if ("pick_up", None) in requests:
+            world.pick_up(requests[("pick_up", None)])
+        for kind in kinds:
+            world.pick_up(requests[("pick_up", kind)], kind=kind)
+
+    def metric_value(self, name: str) -> float:
+        """A declared metric's value at this tick (NaN: undefined, or not measured)."""
+        values = getattr(self.metric_source, "values", None) or {}
+        value = values.get(name)
+        return math.nan if value is None else float(value)
+
+    def sent(self, name: str) -> np.ndarray:
+        """What every robot sends in field ``name`` (SI): its value as encoded, rounded and
+        saturated to the field's range."""
+        f = self.program.fields[name]
+        values = self.fields[name]
+        if f.encoding == "flag":
+            return np.asarray(values, dtype=np.int64) != 0
+        counts = np.clip(np.rint(np.nan_to_num(np.asarray(values, dtype=np.float64) / f.scale, nan=0.0)),
+                         0, f.max_count)
+        return counts * f.scale
 
     def finished(self, alive: np.ndarray, settled: bool = False) -> bool:
         """Whether the run ends after this tick's control step: the behaviour's `stop` rule
@@ -597,6 +832,8 @@ class Run:
         if not alive.all():
             wheels[~alive] = 0.0
             payload[~alive] = 0
+        if self.requests:
+            self.act()
         self.tick += 1
         return wheels, leds, payload
 

@@ -59,7 +59,10 @@ _SIN = np.sin(SENSOR_ANGLES)
 class Context:
     """Everything a primitive may read for one tick. The interpreter owns it: it sets
     ``percepts``, ``tick``, ``time_in_state`` and ``ticks_in_state`` each tick; ``state`` keeps
-    per-robot primitive state between ticks (e.g. each ``wander`` call site's direction)."""
+    per-robot primitive state between ticks (e.g. each ``wander`` call site's direction).
+    ``world`` is the :class:`~runtime.sim.world.World` the robots act on (``pick_up``,
+    ``drop``; item kinds by name), set by ``runtime.sim.simulate``; None where there is none
+    (percepts made by hand): the robots' actions then change nothing."""
 
     percepts: Percepts
     tick: int
@@ -73,6 +76,7 @@ class Context:
     go_straight_angle: float = GO_STRAIGHT_ANGLE
     diffusion_delta: float = DIFFUSION_DELTA
     arrival: float = ARRIVAL
+    world: object | None = None
 
     def __post_init__(self):
         if self.robots is None:
@@ -267,6 +271,56 @@ def round_(ctx: Context, x) -> np.ndarray:
 @_impl("on_nest")
 def on_nest(ctx: Context) -> np.ndarray:
     return np.asarray(ctx.percepts.on_nest, dtype=bool).copy()
+
+
+@_impl("ground")
+def ground(ctx: Context, sensor) -> np.ndarray:
+    """One motor-ground reading, ``sensor`` a constant 0 .. 3 (the checker's)."""
+    return np.asarray(ctx.percepts.ground[:, int(sensor)], dtype=np.float64).copy()
+
+
+@_impl("ground.min")
+def ground_min(ctx: Context) -> np.ndarray:
+    return ctx.percepts.ground.min(axis=1)
+
+
+@_impl("ground.max")
+def ground_max(ctx: Context) -> np.ndarray:
+    return ctx.percepts.ground.max(axis=1)
+
+
+@_impl("ground.mean")
+def ground_mean(ctx: Context) -> np.ndarray:
+    return ctx.percepts.ground.mean(axis=1)
+
+
+def item_index(ctx: Context, kind: str) -> int:
+    """The index of item kind ``kind`` in the world's arena (-2, matching nothing, where it has
+    no such kind: a run checks the names first, ``Program.check_arena``)."""
+    items = getattr(ctx.world, "items", None)
+    names = list(items.names) if items is not None else []
+    return names.index(kind) if kind in names else -2
+
+
+@_impl("carrying")
+def carrying(ctx: Context, kind=None) -> np.ndarray:
+    """What the robot carries, as sensed at the start of the tick (``percepts.carried_kind``)."""
+    carried = ctx.percepts.carried_kind
+    if carried is None:
+        return np.zeros(ctx.n, dtype=bool)
+    if kind is None:
+        return np.asarray(carried >= 0)
+    return np.asarray(carried == item_index(ctx, kind))
+
+
+@_impl("collision")
+def collision(ctx: Context) -> np.ndarray:
+    """Where ``diffuse`` turns away: not (the readings' mean vector within the go-straight range
+    and shorter than the diffusion delta), ARGoS's ``b_collision``."""
+    acc = _per_percepts(ctx, "proximity_sum", _proximity_sum) / ctx.percepts.proximity.shape[1]
+    angle = np.arctan2(acc[:, 1], acc[:, 0])
+    clear = (np.abs(angle) <= ctx.go_straight_angle) & (np.hypot(acc[:, 0], acc[:, 1]) < ctx.diffusion_delta)
+    return ~clear
 
 
 @_impl("light")

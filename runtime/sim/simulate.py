@@ -104,17 +104,20 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
     ``fn(view)``); see :mod:`runtime.sim.observer`."""
     started = wallclock.perf_counter()
     program = Program(graph, params)
+    program.check_arena(arena)  # the item kinds it names
     config = replace(config or WorldConfig(), rab_bytes=program.message_size)  # the layout's bytes
     world = World(arena, robots, seed=seed, config=config)
     ctx = primitives.Context(percepts=None, tick=0, seed=seed, n=robots, config=config,
                              go_straight_angle=program.steering["go_straight_angle"],
-                             diffusion_delta=program.steering["diffusion_delta"])
+                             diffusion_delta=program.steering["diffusion_delta"], world=world)
     run = program.start(robots, seed, ctx)
     metrics = Metrics(robots, config.tick, config.camera_range,
                       nest_beacon(arena) or tuple(arena.start_centroid),
                       None if arena.goal is None else tuple(arena.goal), arena.obstacle_union(),
                       hold_ticks=hold_ticks)
     observer = Observer.start(world, run, program, arena, measure, stop, record, trace)
+    if observer is not None:
+        run.metric_source = observer.declared  # `stop when` reads the metrics of each tick
     percepts = world.sense(np.full(robots, palette.OFF), run.payload())
     for phase in world.timings:  # the timings cover the ticks only, not this first look
         world.timings[phase] = 0.0

@@ -26,6 +26,8 @@ is declared. The built-ins (``BUILTINS``; arguments in SI, or as text with a uni
   delivered); from Python, any function ``fn(view) -> (N,) array`` of a :class:`SwarmView`
   (the interpreter's compiled expressions plug in here: ``lambda view: expr(view.run,
   view.run.everyone)``). An empty swarm makes ``mean``, ``min`` and ``max`` undefined (None).
+* ``value`` (``of``, a function ``fn(view) -> number``): anything else; a behaviour's ``metric``
+  that combines built-ins (``clustered / swarm_size``) is compiled into one (NaN: undefined).
 
 The O(N^2) ones use the compiled cell list of the sensors (``largest_cluster``) and scipy's
 k-d tree (nearest neighbours): O(N log N) a tick.
@@ -317,6 +319,17 @@ def _of(value, where: str):
     return _name(value, where)
 
 
+def _function(value, where: str):
+    if not callable(value):
+        raise MetricError(f"{where}: {value!r}: a function of the tick's view (from Python, or a "
+                          "behaviour's `metric` expression)")
+    return value
+
+
+def _make_value(args, ctx):
+    return args["of"]
+
+
 _KIND = {"kind": (lambda v, w: _name(v, w), None, False)}
 BUILTINS: dict[str, Builtin] = {b.name: b for b in [
     Builtin("delivered", "items delivered to the nest so far", _KIND, "kind", True, _make_delivered),
@@ -338,6 +351,8 @@ BUILTINS: dict[str, Builtin] = {b.name: b for b in [
     *[Builtin(how, f"the {how} of a per-robot array over the alive robots",
               {"of": (_of, None, True)}, "of", how == "count", _make_aggregate(how))
       for how in ("sum", "mean", "min", "max", "count")],
+    Builtin("value", "any function of the tick's view (a behaviour's `metric` expression, or Python)",
+            {"of": (_function, None, True)}, "of", False, _make_value),
 ]}
 
 
