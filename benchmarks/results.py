@@ -5,6 +5,7 @@ markers. Other sections are left as they are.
     python benchmarks/results.py                  # the quick sections: main, arenas, check, bench
     python benchmarks/results.py main bench       # only these
     python benchmarks/results.py table3 faults    # the sweeps: 240 and 20 trials, long
+    python benchmarks/results.py library          # the library's controllers, and their pictures
 
 Every section states the date, the exact commands, the machine and the figures. Commands run
 from the repository root with the Python running this script (its `fsmlang` script).
@@ -44,6 +45,7 @@ TITLES = {
     "bench": "Simulator throughput",
     "table3": "The paper's Table III",
     "faults": "Fault tolerance",
+    "library": "The library of controllers",
 }
 QUICK = ["main", "arenas", "check", "bench"]
 
@@ -208,8 +210,57 @@ def faults() -> str:
     return section([c1, c2], t1 + "\n" + t2, note)
 
 
+# The library's runs, as its pages (docs/library/) show them: controller, arena, robots, seed, tick cap.
+LIBRARY_RUNS = [
+    ("foraging", "foraging", 20, 123, 6000),
+    ("foraging", "foraging_scarce", 20, 123, 6000),
+    ("aggregation", "aggregation", 30, 1, 9000),
+    ("dispersion", "dispersion", 30, 1, 3000),
+    ("flocking", "flocking", 30, 1, 600),
+    ("perception", "perception", 30, 1, 6000),
+]
+LIBRARY_IMAGES = "docs/library/images"
+
+
+def library() -> str:
+    """Each library controller once, as its page runs it: the summary's metrics and items, a
+    picture of the last tick (docs/library/images/NAME-ARENA.png) and of its metrics over time
+    (NAME-ARENA-metrics.png)."""
+    rows, commands = [], []
+    (ROOT / LIBRARY_IMAGES).mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, arena, robots, seed, ticks in LIBRARY_RUNS:
+            picture = f"{LIBRARY_IMAGES}/{name}-{arena}"
+            argv = ["simulate", f"behaviors/library/{name}.fsm", "--arena", arena, "--robots", str(robots),
+                    "--seed", str(seed), "--max-ticks", str(ticks), "--json", "--quiet",
+                    "--replay", f"{picture}.png"]
+            trace = f"{tmp}/{name}-{arena}.npz"
+            out, wall = run([fsmlang(), *argv, "--trace", trace])
+            run([fsmlang(), "plot", trace, "-o", f"{picture}-metrics.png"])
+            commands.append(" ".join(["fsmlang", *argv, "--trace", "run.npz"]))
+            commands.append(f"fsmlang plot run.npz -o {picture}-metrics.png")
+            s = json.loads(out)
+            metrics = ", ".join(f"{k} {_figure(v)}" for k, v in s.get("metrics", {}).items())
+            items = ", ".join(f"{k}: {v['delivered']} delivered" for k, v in s.get("items", {}).items())
+            rows.append([f"`{name}`", arena, robots, seed, s["ticks"], metrics, items or None,
+                         f"{s['wall_seconds']:.1f}"])
+    headers = ["controller", "arena", "robots", "seed", "ticks", "metrics at the end", "items",
+               "simulation (s)"]
+    command, text = sweep("experiments/library.toml", "out/results-library")
+    declared = text[text.index("#### Declared metrics"):] if "#### Declared metrics" in text else text
+    body = (table(headers, rows) + "\n\nForaging over 5 trials per arena (`experiments/library.toml`; "
+            "each trial its own seed):\n\n```sh\n" + command + "\n```\n\n" + declared)
+    note = ("Each controller's page ([docs/library](library/README.md)) says what its metrics "
+            "mean; the run stops by its own `stop` rule or at the tick cap. Ticks are 0.1 s.")
+    return section(commands, body, note)
+
+
+def _figure(v) -> str:
+    return "–" if v is None else f"{v:.3f}" if isinstance(v, float) and not float(v).is_integer() else f"{v:g}"
+
+
 SECTIONS = {"main": main_job, "arenas": arenas, "check": check, "bench": bench,
-            "table3": table3, "faults": faults}
+            "table3": table3, "faults": faults, "library": library}
 
 
 def _m(v) -> str | None:

@@ -64,6 +64,7 @@ def _sarif_shape(doc: dict) -> None:
 # ---- the installed console script -------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_installed_console_script():
     exe = shutil.which("fsmlang")
     if exe is None:

@@ -141,6 +141,7 @@ def test_cli_options_override_the_spec(tmp_path):
 # --------------------------------------------------------------------------- executors
 
 
+@pytest.mark.slow
 def test_same_rows_serial_and_pool(tmp_path):
     spec = write_spec(tmp_path, behaviors=(TA,))  # 2 arenas x 1 robot count x 2 trials
     serial = run_sweep(plan_for(spec, tmp_path / "serial"), workers=1, progress=False)
@@ -203,6 +204,7 @@ def _count(db: Path) -> int:
         return 0
 
 
+@pytest.mark.slow
 def test_killed_sweep_resumes_without_duplicates(tmp_path, capsys):
     spec, out = write_spec(tmp_path, max_ticks=60), tmp_path / "out"  # 8 trials
     db = out / "trials.sqlite"
@@ -274,6 +276,7 @@ def test_failed_trials_are_reported_and_retried(tmp_path):
     assert again.ran == odd and len(again.rows) == 12
 
 
+@pytest.mark.slow
 def test_table_iii_and_figures(tmp_path):
     plan = plan_for(write_spec(tmp_path, trials=5), tmp_path / "out")
     res = run_sweep(plan, workers=1, progress=False, trial_fn=fake_trial, figures=HAVE_MPL)
@@ -395,6 +398,26 @@ def test_a_sweep_in_an_arena_without_a_goal(tmp_path):
     assert line.endswith(",0,-300")
     assert "| walker.fsm | foraging | 10 | 1 | 0 (0 – 0) | -300 (-300 – -300) |" in res.table.replace(
         str(tmp_path) + "/", "")
+
+
+def test_a_behaviours_own_metrics_are_columns_too(tmp_path):
+    counter = tmp_path / "counter.fsm"
+    counter.write_text(WALKER.replace('state Walking', 'metric walkers = in_state(Walking) "robots walking"\n'
+                                      'metric half = walkers / swarm_size\n\nstate Walking', 1))
+    extra = '[metrics]\nenergy = {}\n'
+    plan = plan_for(write_spec(tmp_path, trials=1, arenas=("foraging",), behaviors=(str(counter),),
+                               max_ticks=20, extra=extra), tmp_path / "out")
+    assert plan.metric_names == ["energy", "walkers", "half"]  # the spec's, then the behaviour's
+    res = run_sweep(plan, workers=1, progress=False)
+    (row,) = res.rows
+    assert row["metrics"]["walkers"] == 10 and row["metrics"]["half"] == 1
+    header, line = (plan.out / "trials.csv").read_text().splitlines()
+    assert header.endswith(",energy,walkers,half") and line.endswith(",-200,10,1.0")
+    assert "| energy | walkers | half |" in res.table
+    # a metric named like a column of trials.csv is refused before anything runs
+    counter.write_text(WALKER.replace('state Walking', 'metric ticks = in_state(Walking)\n\nstate Walking', 1))
+    with pytest.raises(ExperimentError, match="its metric `ticks` has the name of a column"):
+        plan_for(write_spec(tmp_path, trials=1, behaviors=(str(counter),)), tmp_path / "o2")
 
 
 def test_a_database_from_before_metrics_is_migrated_keeping_its_trials(tmp_path):

@@ -5,6 +5,7 @@ gone) and anywhere, ARGoS's automatic loop functions, the summary's counts."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -240,3 +241,16 @@ def test_random_walkers_forage_in_argos_arena():
     assert tr.item_delivered[-1, 0] <= food["delivered"] and np.all(np.diff(tr.item_delivered[:, 0]) >= 0)
     held = tr.item_holder[tr.item_holder >= 0]
     assert len(held) and held.max() < 20
+
+
+def test_an_arena_without_the_items_a_behaviour_names_is_refused_at_its_first_use(tmp_path):
+    import runtime
+    from fsmlang.errors import FsmlangError
+
+    source = Path(__file__).resolve().parent.parent / "docs" / "examples" / "gather.fsm"
+    with pytest.raises(FsmlangError) as ei:
+        runtime.simulate(source, "open1", robots=5, max_ticks=5)
+    first = next(i for i, line in enumerate(source.read_text().splitlines(), 1) if "(food)" in line)
+    message = str(ei.value)
+    assert "names items `food`" in message and f"gather.fsm:{first})" in message
+    assert "arena `open1` has none" in message and '[[items]] name = "food"' in message

@@ -209,6 +209,7 @@ def mutated(draw):
     return text
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(mutated())
 def test_mutated_behaviours(text):

@@ -229,6 +229,7 @@ def test_subsampled_page_says_so(browser, tmp_path):
         p.close()
 
 
+@pytest.mark.slow
 def test_real_run(browser, tmp_path):
     trace = tmp_path / "run.npz"
     r = subprocess.run([sys.executable, "-m", "fsmlang.cli", "simulate", str(ROOT / "behaviors" / "subgoal.fsm"),
@@ -297,6 +298,7 @@ def test_cli_replay_and_plot(tmp_path, capsys):
     assert (tmp_path / "sim.html").read_text().count("fsmlang-replay/1") == 1
 
 
+@pytest.mark.slow
 def test_replay_command_takes_a_screenshot_of_the_viewer(tmp_path):
     import importlib.util
     import shutil

@@ -42,6 +42,7 @@ def test_same_seed_same_trace_bit_for_bit_and_other_seeds_differ(tmp_path):
     assert not np.array_equal(a.position, c.position)
 
 
+@pytest.mark.slow
 def test_same_seed_same_trace_in_another_process(tmp_path):
     here = _run(11, tmp_path, "here.npz")
     out = tmp_path / "there.npz"

@@ -84,6 +84,7 @@ class BehaviorInfo:
     sources: dict[str, str]  # source path -> sha256
     sha256: str  # digest of the sources (see _sources_digest)
     params: dict[str, Any]  # overrides, folded to SI
+    metrics: tuple[str, ...] = ()  # the names of its `metric` declarations
 
 
 @dataclass(frozen=True)
@@ -126,7 +127,11 @@ class Plan:
 
     @property
     def metric_names(self) -> list[str]:
-        return [m["name"] for m in self.metrics]
+        """The columns of the declared metrics: the spec's, then the behaviours' own."""
+        names = [m["name"] for m in self.metrics]
+        for b in self.behaviors:
+            names += [n for n in b.metrics if n not in names]
+        return names
 
     def behavior(self, bid: str) -> BehaviorInfo:
         return next(b for b in self.behaviors if b.id == bid)
@@ -255,8 +260,13 @@ def make_plan(spec: Spec, spec_path: Path | None, out: str | None = None,
         found_at[found.resolve()] = written
         graph, shas = behavior_sources(found)
         bid = _norm(written)
+        declared = tuple(d.name for d in graph.metrics)
+        for name in declared:
+            if name in CSV_COLUMNS:
+                raise ExperimentError(f"{src}: {bid}: its metric `{name}` has the name of a column of "
+                                      "trials.csv; rename it in the behaviour")
         behaviors.append(BehaviorInfo(bid, str(found.resolve()), graph.name, shas,
-                                      _sources_digest(shas), _param_overrides(spec, graph, bid, src)))
+                                      _sources_digest(shas), _param_overrides(spec, graph, bid, src), declared))
     ids = {b.id for b in behaviors}
     for key in spec.params:
         if key != "*" and _norm(key) not in ids:

@@ -244,7 +244,7 @@ def render_tables(rows: list[dict], plan) -> str:
                              _fmt(median(st["active_all"]), 1), _fmt(st["engaged"], 1),
                              _fmt(st["ticks"], 0)])
     parts.append(markdown(head, body, "llr" + "r" * 7))
-    if getattr(plan, "metrics", None):
+    if getattr(plan, "metric_names", None):
         parts += ["", "## Declared metrics, per cell", "",
                   "Each metric's value at the last tick of a trial: the median over the cell's "
                   "trials (min – max); – where a trial's value is undefined.", ""]

@@ -83,6 +83,9 @@ def item_kinds(graph: m.StateGraph) -> dict[str, m.Location]:
     found: dict[str, m.Location] = {}
     owners = [*graph.variables, *graph.states, *graph.transitions, *graph.metrics,
               *([graph.stop] if graph.stop else [])]
+    # in the order they stand in their files (a file's declarations before the next file's)
+    owners.sort(key=lambda o: ("", 0, 0) if o.location is None
+                else (o.location.path, o.location.line, o.location.column))
     for owner in owners:
         for x in walk(owner):
             if isinstance(x, m.Const) and x.type == "item":

@@ -1,5 +1,6 @@
-"""One trial: a behaviour, an arena and a swarm, run tick by tick until the path forms and holds
-(or every robot is terminal, or the time cap).
+"""One trial: a behaviour, an arena and a swarm, run tick by tick until the behaviour's stop rule
+holds (``stop when``; without one, until every robot is terminal or the path forms and holds)
+or the time cap.
 
 ``simulate(...)`` returns a ``Result`` whose ``summary()`` is the JSON that
 ``fsmlang simulate --json`` prints; :func:`trial` adds the recorded :class:`Trace` (one tick in
