@@ -110,6 +110,18 @@ def test_bad_bench_sizes_are_exit_2(value, capsys):
     assert "--robots" in capsys.readouterr().err
 
 
+def test_bench_reports_its_machine_and_memory(capsys):
+    import json
+
+    assert main(["bench", "--robots", "10,40", "--ticks", "3", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["robots"] for r in rows] == [10, 40] and all(r["ticks"] == 3 for r in rows)
+    for r in rows:
+        assert r["cpus"] >= 1 and r["threads"] >= 1
+        assert r["peak_memory_mb"] > 10 and r["kb_per_robot"] >= 0
+        assert r["real_time_factor"] > 0 and set(r["ms_per_tick"]) >= {"physics", "sensing", "interpreter"}
+
+
 def test_a_sparse_trace_still_counts_every_firing(tmp_path):
     from runtime.sim.simulate import trace_meta
     from runtime.sim.world import WorldConfig
@@ -129,3 +141,22 @@ def test_a_sparse_trace_still_counts_every_firing(tmp_path):
     d = replay_data(tr)
     cum = np.frombuffer(base64.b64decode(d["fired_cum"]), "<i4").reshape(d["frames"], -1)
     assert cum[-1].tolist() == result.transition_counts.tolist()
+
+
+def test_the_first_run_says_which_kernel_it_is_compiling():
+    import numba
+
+    from runtime.sim.kernels.threads import compile_notices
+
+    def probe(x):
+        return x + 1
+
+    probe.__module__ = "runtime.sim.probe"  # one of the simulator's (numba's own are not named)
+    kernel = numba.njit(probe)  # not cached: it compiles on its first call
+    seen = []
+    with compile_notices(lambda name, done: seen.append((name, done))):
+        assert kernel(1) == 2
+        kernel(2)  # compiled already: no notice
+    assert seen == [("probe", 0), (None, 1)]
+    kernel(2.5)  # outside: nothing
+    assert len(seen) == 2

@@ -6,12 +6,17 @@ over the whole floor, with the camera at 1 m, range-and-bearing at 3 m with line
 10 physics substeps. It reports robot-steps per second, the real-time factor (simulated seconds
 per wall second) and where the time goes. The clock covers the ticks only (building the world
 and placing the robots is not counted), and a few ticks (numba compilation, caches) run first.
+Each row also says the machine's CPUs and numba's threads (``NUMBA_NUM_THREADS=1`` for one
+core), the process's peak resident memory after that size, and the memory the size added per
+robot (peak after the run less the resident memory before it; run sizes from small to large).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import resource
 import sys
 from pathlib import Path
 
@@ -40,7 +45,24 @@ def scaled_arena(n: int):
     })
 
 
+def resident_mb() -> float:
+    """The process's resident memory now, MB (Linux /proc; else its peak so far)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return peak_mb()
+
+
+def peak_mb() -> float:
+    """The process's peak resident memory so far, MB (ru_maxrss: KB on Linux, bytes on macOS)."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 2**20 if sys.platform == "darwin" else peak / 2**10
+
+
 def bench_one(graph, n: int, ticks: int) -> dict:
+    import numba
+
     from runtime.sim.simulate import simulate
     from runtime.sim.world import WorldConfig
 
@@ -49,6 +71,7 @@ def bench_one(graph, n: int, ticks: int) -> dict:
     small, small_ticks = WARMUP_SMALL
     simulate(graph, scaled_arena(small), small, seed=1, max_ticks=small_ticks, config=config,
              stop_when_formed=False)
+    before = resident_mb()
     simulate(graph, arena, n, seed=1, max_ticks=WARMUP_TICKS, config=config, stop_when_formed=False)
     result = simulate(graph, arena, n, seed=1, max_ticks=ticks, config=config, stop_when_formed=False)
     wall = sum(result.timings.values())  # the ticks alone: building the world is not counted
@@ -60,6 +83,10 @@ def bench_one(graph, n: int, ticks: int) -> dict:
         "robot_steps_per_second": round(n * result.ticks / wall),
         "real_time_factor": round(simulated / wall, 2),
         "ms_per_tick": {k: round(1000 * v / result.ticks, 3) for k, v in result.timings.items()},
+        "cpus": os.cpu_count(),
+        "threads": numba.get_num_threads(),
+        "peak_memory_mb": round(peak_mb(), 1),
+        "kb_per_robot": round(max(0.0, peak_mb() - before) * 1024 / n, 1),
     }
 
 
@@ -89,9 +116,11 @@ def bench(args) -> int:
         return 0
     phases = sorted({k for r in rows for k in r["ms_per_tick"]})
     head = f"{'robots':>7} {'steps/s':>10} {'x real time':>11}  " + " ".join(f"{p:>13}" for p in phases)
-    print(f"behaviour {graph.name}; camera 1 m, range-and-bearing 3 m, line of sight on, 10 substeps")
-    print(head + "   (ms per tick)")
+    print(f"behaviour {graph.name}; camera 1 m, range-and-bearing 3 m, line of sight on, 10 substeps; "
+          f"{rows[0]['cpus']} CPUs, {rows[0]['threads']} numba thread(s)")
+    print(head + "   (ms per tick)" + f"{'peak MB':>10} {'KB/robot':>9}")
     for r in rows:
         print(f"{r['robots']:>7} {r['robot_steps_per_second']:>10,} {r['real_time_factor']:>11.2f}  "
-              + " ".join(f"{r['ms_per_tick'].get(p, 0):>13.3f}" for p in phases))
+              + " ".join(f"{r['ms_per_tick'].get(p, 0):>13.3f}" for p in phases)
+              + f"{'':15}{r['peak_memory_mb']:>10,.0f} {r['kb_per_robot']:>9,.1f}")
     return 0

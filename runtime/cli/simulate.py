@@ -58,6 +58,7 @@ def simulate(args) -> int:
     import runtime
     from fsmlang.overrides import parse_sets
     from runtime.sim.arena import DEFAULT_ARENA, ArenaError, load_arena
+    from runtime.sim.kernels.threads import compile_notices
 
     if args.replay:
         from runtime.cli.replay import check_replay_target
@@ -79,12 +80,19 @@ def simulate(args) -> int:
     world = {"substeps": args.substeps, "rab_noise": args.rab_noise, "rab_drop": args.rab_drop,
              "light_model": args.light_model}  # each checked by its option's type
     failures = {"fraction": args.fail, "from": args.fail_from, "until": args.fail_until} if args.fail else None
-    bar, advance = progress_bar(args.max_ticks, f"{graph.name} @ {arena.name}", not args.quiet)
+    desc = f"{graph.name} @ {arena.name}"
+    bar, advance = progress_bar(args.max_ticks, desc, not args.quiet)
+
+    def compiling(kernel, done):
+        bar.set_description(desc if kernel is None else
+                            f"{desc}: compiling the simulator's kernels, first run only ({done} done, now {kernel})")
+
     try:
-        run = runtime.simulate(graph, arena, robots=args.robots, seed=args.seed, max_ticks=args.max_ticks,
-                               params=params, world=world, failures=failures,
-                               trace=bool(args.trace or args.replay), trace_every=args.trace_every,
-                               progress=advance, metrics=metrics or None)
+        with compile_notices(compiling):
+            run = runtime.simulate(graph, arena, robots=args.robots, seed=args.seed, max_ticks=args.max_ticks,
+                                   params=params, world=world, failures=failures,
+                                   trace=bool(args.trace or args.replay), trace_every=args.trace_every,
+                                   progress=advance, metrics=metrics or None)
     except ArenaError as err:  # the swarm does not fit the arena's start area
         raise UsageError(f"--robots {args.robots}: {err}") from None
     except MetricError as err:  # a metric naming a state or an item kind that is not there

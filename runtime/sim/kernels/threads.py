@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import types
 
@@ -37,3 +38,36 @@ def _threaded(size_arg: int, min_size: int):
         return call
 
     return wrap
+
+
+@contextlib.contextmanager
+def compile_notices(notify):
+    """While inside, call ``notify(name, done)`` when numba starts compiling one of the
+    simulator's kernels (the first run on a machine, before its cache holds the machine code;
+    ``done``: how many it has compiled so far) and ``notify(None, done)`` when none is compiling
+    any more: a progress bar can say why the first tick takes seconds."""
+    from numba.core import event
+
+    ours: list[str] = []  # the kernels of runtime.* being compiled, outermost first
+    done = [0]
+
+    def kernel(ev) -> str | None:
+        fn = getattr(ev.data.get("dispatcher"), "py_func", None)
+        module = getattr(fn, "__module__", "") or ""
+        return fn.__name__ if module.startswith("runtime.") else None  # not numba's own helpers
+
+    class Notices(event.Listener):
+        def on_start(self, ev):
+            name = kernel(ev)
+            if name is not None:
+                ours.append(name)
+                notify(ours[0], done[0])
+
+        def on_end(self, ev):
+            if kernel(ev) is not None:
+                ours.pop()
+                done[0] += 1
+                notify(ours[0] if ours else None, done[0])
+
+    with event.install_listener("numba:compile", Notices()):
+        yield
