@@ -91,3 +91,27 @@ def test_default_nest_and_no_floor():
     a = parse_arena('name = "x"\nsize = [4.0, 4.0]\n', "x.toml")
     assert a.nest is None and a.floor_patches() == ()
     assert Floor(a).grey(np.array([[1.0, 1.0]])).tolist() == [1.0]
+
+
+def test_a_tiled_floor_reads_as_patch_by_patch():
+    """Beyond a few patches the floor is looked up through a spatial index: the same grey levels
+    as testing every patch in order, on edges, corners, overlaps, discs and polygons alike."""
+    rng = np.random.default_rng(7)
+    tiles = []
+    for i in range(40):  # overlapping rectangles on a 0.25 m grid, then discs and triangles over them
+        x, y = rng.integers(0, 14, 2) * 0.25
+        tiles.append(f"[[floor]]\nrect = [{x}, {y}, {x + 0.5}, {y + 0.75}]\ngrey = {i / 40}\n")
+    for i in range(10):
+        x, y = rng.uniform(0.5, 3.5, 2)
+        tiles.append(f"[[floor]]\ncircle = [{x}, {y}, 0.3]\ngrey = 0.9\n")
+        tiles.append(f"[[floor]]\npolygon = [[{x}, {y}], [{x + 0.4}, {y}], [{x}, {y + 0.4}]]\ngrey = 0.1\n")
+    arena = parse_arena('name = "tiled"\nsize = [4.0, 4.0]\n[nest]\nrect = [0.0, 0.0, 1.0, 4.0]\n'
+                        + "\n".join(tiles))
+    floor = Floor(arena)
+    assert floor.tree is not None
+    xy = rng.uniform(-0.1, 4.1, (3000, 4, 2))
+    xy[:500] = np.round(xy[:500] * 4) / 4  # on the grid's lines and corners
+    indexed = floor.grey(xy)
+    floor.tree = None  # patch by patch
+    assert np.array_equal(indexed, floor.grey(xy))
+    assert len(np.unique(indexed)) > 20
