@@ -12,6 +12,12 @@ from __future__ import annotations
 import os
 from typing import TYPE_CHECKING
 
+# The same run on every x86-64 machine: numpy's float64 exp, log, arctan2, power ... loops for
+# AVX2 and AVX-512 round differently in the last bit from its baseline (x86-64-v2) ones, and a
+# swarm amplifies one bit into another run. So numpy keeps to its baseline loops unless the user
+# chose otherwise; it reads this once, when it is first imported (docs/install.md).
+os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", "X86_V3 X86_V4")
+
 from fsmlang.errors import FsmlangError, LoadError, ReadError, UsageError
 
 if TYPE_CHECKING:

@@ -14,6 +14,7 @@ import os
 from dataclasses import fields
 from typing import TYPE_CHECKING, Any
 
+import fsmlang  # first: it pins numpy's loops before numpy loads
 from runtime.sim.trace import Trace, load_trace
 
 if TYPE_CHECKING:
@@ -44,7 +45,6 @@ def simulate(behavior: StateGraph | str | os.PathLike, arena: Arena | str | os.P
     trace, name -> function of a ``SwarmView``. Raises ``fsmlang.FsmlangError`` subclasses for
     bad input.
     """
-    import fsmlang
     from fsmlang.errors import UsageError
     from fsmlang.model import StateGraph
     from fsmlang.overrides import parse_sets

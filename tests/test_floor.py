@@ -101,7 +101,7 @@ def test_a_tiled_floor_reads_as_patch_by_patch():
     for i in range(40):  # overlapping rectangles on a 0.25 m grid, then discs and triangles over them
         x, y = rng.integers(0, 14, 2) * 0.25
         tiles.append(f"[[floor]]\nrect = [{x}, {y}, {x + 0.5}, {y + 0.75}]\ngrey = {i / 40}\n")
-    for i in range(10):
+    for _ in range(10):
         x, y = rng.uniform(0.5, 3.5, 2)
         tiles.append(f"[[floor]]\ncircle = [{x}, {y}, 0.3]\ngrey = 0.9\n")
         tiles.append(f"[[floor]]\npolygon = [[{x}, {y}], [{x + 0.4}, {y}], [{x}, {y + 0.4}]]\ngrey = 0.1\n")

@@ -160,3 +160,26 @@ def test_the_first_run_says_which_kernel_it_is_compiling():
     assert seen == [("probe", 0), (None, 1)]
     kernel(2.5)  # outside: nothing
     assert len(seen) == 2
+
+
+@pytest.mark.parametrize("preset, pinned", [(None, True), ("", False)])
+def test_importing_the_runtime_pins_numpy_to_its_baseline_loops(preset, pinned):
+    """numpy's AVX2/AVX-512 loops round exp, log, arctan2 ... differently (docs/install.md): the
+    runtime keeps numpy to its baseline ones, unless the environment says otherwise."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "NPY_DISABLE_CPU_FEATURES"}
+    if preset is not None:
+        env["NPY_DISABLE_CPU_FEATURES"] = preset
+    probe = ("import runtime, numpy, os\n"
+             "from numpy._core import _multiarray_umath as m\n"
+             "f = m.__cpu_features__\n"
+             "print(os.environ.get('NPY_DISABLE_CPU_FEATURES'), f.get('X86_V3', False), f.get('AVX2'), sep='|')")
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True).stdout
+    setting, v3, avx2 = out.strip().split("|")
+    if pinned:
+        assert setting == "X86_V3 X86_V4" and v3 == "False"
+    else:
+        assert setting == "" and v3 == avx2  # the CPU's own loops, as the user asked
