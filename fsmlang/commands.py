@@ -7,6 +7,7 @@ in :data:`fsmlang.cli.COMMANDS`. None of them needs the runtime.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -29,9 +30,9 @@ from fsmlang.parser import MAX_BYTES
 def _read_compiled(path: str) -> Compiled:
     if path == "-":
         return build("<stdin>", sys.stdin.read(MAX_BYTES + 1))  # read no further than E103's limit
-    if not Path(path).exists():
+    if not os.path.exists(path):  # os.path: a name the OS refuses (too long, NUL) is no file either
         raise ReadError(f"{path}: no such file")
-    if Path(path).is_dir():
+    if os.path.isdir(path):
         raise ReadError(f"{path}: is a directory; give .fsm files (e.g. {path}/*.fsm)")
     return build(path)
 

@@ -497,7 +497,7 @@ def _files(paths: list[str]) -> list[tuple[str, Path | None]]:
         path = Path(p)
         if p == "-":
             found.append(("-", None))
-        elif path.is_dir():
+        elif os.path.isdir(path):  # os.path: a name the OS refuses is no folder (and no file)
             found.extend((str(f), f) for f in sorted(path.rglob("*.fsm")) if f.is_file())
         else:
             found.append((p, path))
@@ -537,7 +537,7 @@ def fmt(args) -> int:
         try:
             if path is None:
                 text = sys.stdin.read()
-            elif not path.exists():
+            elif not os.path.exists(path):
                 raise ReadError(f"{shown}: no such file")
             else:
                 text = read_source(shown)

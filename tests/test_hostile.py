@@ -313,3 +313,22 @@ def test_a_sweep_killed_with_sigkill_leaves_no_worker_behind(tmp_path):
     for p in left:
         os.kill(p, signal.SIGKILL)
     assert not left
+
+
+LONG = "a" * 300  # longer than a file name may be: the OS refuses it (ENAMETOOLONG)
+
+
+@pytest.mark.parametrize("argv", [
+    ["check", f"{LONG}.fsm"], ["fmt", f"{LONG}.fsm"], ["graph", f"{LONG}.fsm"], ["simulate", f"{LONG}.fsm"],
+    ["simulate", BEHAVIOR, "--arena", LONG, "--quiet"], ["replay", f"{LONG}.npz"], ["experiment", f"{LONG}.toml"],
+])
+def test_names_the_os_refuses_are_no_such_file(capsys, argv):
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and "internal error" not in err and err.count("\n") == 1
+
+
+def test_a_spec_naming_an_arena_the_os_refuses_is_a_clear_error(capsys, tmp_path):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(f'behaviors = ["{BEHAVIOR}"]\narenas = ["{LONG}"]\nrobots = [5]\ntrials = 1\nmax_ticks = 3\n')
+    code, _, err = run(capsys, "experiment", str(spec), "--out", str(tmp_path / "out"), "--quiet")
+    assert code == 2 and f"unknown arena `{LONG}`" in err

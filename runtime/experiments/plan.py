@@ -209,11 +209,11 @@ def _arena_info(aid: str, spec_path: Path | None, cache: dict, src: str) -> Aren
     )
     from runtime.sim.paths import astar_path, geodesic_path
 
-    path = resolve_arena_path(aid)
-    if not path.is_file() and spec_path is not None and not Path(aid).is_absolute():
+    path = resolve_arena_path(aid)  # os.path.isfile: a name the OS refuses (too long, NUL) is no file
+    if not os.path.isfile(path) and spec_path is not None and not Path(aid).is_absolute():
         alt = spec_path.resolve().parent / aid
-        path = alt if alt.is_file() else path
-    if not path.is_file():
+        path = alt if os.path.isfile(alt) else path
+    if not os.path.isfile(path):
         raise ExperimentError(f"{src}: arenas: unknown arena `{aid}` (no such file; known arenas: "
                               f"{', '.join(arena_names())})")
     try:
