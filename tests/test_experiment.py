@@ -170,6 +170,7 @@ def test_same_rows_on_a_dask_cluster(tmp_path):
     assert stable(dask.rows) == stable(serial.rows)
 
 
+@pytest.mark.slow
 def test_unreachable_dask_and_missing_dask(tmp_path, capsys, monkeypatch):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -149,6 +149,7 @@ def test_trace_changes_says_what_changed(quick_fuzzer):
     assert "not a readable zip" in fuzz.trace_changes(b"PK\x03\x04junk", base)
 
 
+@pytest.mark.slow
 def test_the_unmutated_corpus_keeps_the_contract(tmp_path):
     """The seeds themselves: controllers check (golden ones with their findings) and the shipped
     ones simulate, shipped arenas load, the tiny spec runs its trial."""

@@ -33,6 +33,7 @@ def _swarm(behavior, n, seed, params=None, positions=None, headings=None, arena=
 
 
 
+@pytest.mark.slow
 def test_both_controllers_move_alike_until_the_goal_is_found():
     """Paired seeds compare the controllers on the same swarms: until a robot finds the goal they
     do the same thing, and since call sites key their randomness by their text (not by their
@@ -214,6 +215,7 @@ def test_a_robot_coming_toward_the_chains_end_from_beyond_it_is_placed_where_it_
 
 
 
+@pytest.mark.slow
 def test_a_formed_path_goes_on_straightening_between_its_fixed_ends():
     # Five path robots 70 cm apart on the line y = 2 toward the nest, the middle one 30 cm off it.
     positions = _line(1, 2, 3, 4, 5)
@@ -227,6 +229,7 @@ def test_a_formed_path_goes_on_straightening_between_its_fixed_ends():
     assert np.hypot(*(c.world.position[4] - start[4])) < 0.01  # the nest end (no follower) holds
 
 
+@pytest.mark.slow
 def test_a_path_bent_round_a_corner_keeps_its_links_while_it_straightens():
     # obstacle1: a box x 3.6-4.4 m, y 0.8-4.0 m; goal (6.6, 3.2). A formed path comes down the
     # box's right side and passes under it; the straight line between robot 3's neighbours

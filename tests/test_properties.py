@@ -151,6 +151,7 @@ def expressions(draw, depth=0):
     return f"{name}({inner})"
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(expressions(), expressions(), expressions(), expressions())
 def test_well_formed_programs_with_random_expressions(guard, led, motion, value):
@@ -216,6 +217,7 @@ def test_mutated_behaviours(text):
     check_invariants(text)
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, derandomize=True)
 @given(st.sampled_from(SHIPPED), st.data())
 def test_every_deleted_line_is_survivable(text, data):

@@ -150,6 +150,7 @@ def test_loads_without_errors(browser, synthetic_url):
         p.close()
 
 
+@pytest.mark.slow
 def test_playing_advances(browser, synthetic_url):
     p = Page(browser, synthetic_url)
     try:
@@ -169,6 +170,7 @@ def test_playing_advances(browser, synthetic_url):
         p.close()
 
 
+@pytest.mark.slow
 def test_slider_and_steps_move_the_frame(browser, synthetic_url):
     p = Page(browser, synthetic_url)
     try:
@@ -188,6 +190,7 @@ def test_slider_and_steps_move_the_frame(browser, synthetic_url):
         p.close()
 
 
+@pytest.mark.slow
 def test_frame_parameter_and_pixels(browser, synthetic_url):
     p = Page(browser, synthetic_url + "?frame=35")
     try:
