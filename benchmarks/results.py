@@ -171,17 +171,22 @@ def check() -> str:
 
 
 def bench() -> str:
-    out, _ = run([fsmlang(), "bench", "--robots", "100,1000", "--ticks", "600", "--json"])
-    results = json.loads(out)
+    commands = [["--robots", "100,1000", "--ticks", "600"], ["--robots", "10000,100000", "--ticks", "5"]]
+    results = []
+    for argv in commands:
+        out, _ = run([fsmlang(), "bench", *argv, "--json"])
+        results += json.loads(out)
     phases = list(results[0]["ms_per_tick"])
     rows = [[r["robots"], r["ticks"], f"{r['robot_steps_per_second']:,}",
-             f"{r['real_time_factor']:.1f}", *(f"{r['ms_per_tick'][k]:.2f}" for k in phases)]
+             f"{r['real_time_factor']:.2f}", *(f"{r['ms_per_tick'][k]:.2f}" for k in phases),
+             r["threads"], f"{r['peak_memory_mb']:,.0f}", f"{r['kb_per_robot']:.1f}"]
             for r in results]
-    headers = ["robots", "ticks", "robot-steps/s", "× real time", *(f"{k} (ms/tick)" for k in phases)]
+    headers = ["robots", "ticks", "robot-steps/s", "× real time", *(f"{k} (ms/tick)" for k in phases),
+               "numba threads", "peak memory (MB)", "KB per robot"]
     note = ("The paper's controller in an open arena at the paper's density; camera 1 m, "
             "range-and-bearing 3 m with line of sight, 10 physics substeps "
-            "(see [performance.md](performance.md)).")
-    return section(["fsmlang bench --robots 100,1000 --ticks 600 --json"], table(headers, rows), note)
+            "(see [performance.md](performance.md)). The large swarms run a few ticks only.")
+    return section([" ".join(["fsmlang bench", *argv, "--json"]) for argv in commands], table(headers, rows), note)
 
 
 def sweep(spec: str, out_dir: str, extra: list[str] | None = None) -> tuple[str, str]:

@@ -421,3 +421,36 @@ def test_goalless_arena_commands(tmp_path, capsys):
     assert main(["arena", "list"]) == 0
     listing = capsys.readouterr().out
     assert "foraging" in listing and "nest, items" in listing and "obstacle1" in listing
+
+
+def test_start_placement_is_the_all_pairs_random_sequential_addition():
+    """The placement buckets accepted centres in cells: the same centres, in the same order, as
+    comparing each candidate with every centre placed before it."""
+    import shapely
+
+    from runtime.sim import arena as A
+
+    def all_pairs(region, n, sep, rng, patience=2000):
+        x0, y0, x1, y1 = region.bounds
+        accepted, misses = [], 0
+        for _ in range(10000):
+            cand = rng.uniform((x0, y0), (x1, y1), size=(512, 2))
+            for p in cand[shapely.contains_xy(region, cand[:, 0], cand[:, 1])]:
+                if accepted and np.min(np.sum((np.array(accepted) - p) ** 2, axis=1)) < sep * sep:
+                    misses += 1
+                    if misses > patience:
+                        return None
+                    continue
+                accepted.append(p)
+                misses = 0
+                if len(accepted) == n:
+                    return np.array(accepted)
+        return None
+
+    for name, n in (("open1", 100), ("obstacle3", 60), ("complex2", 250)):
+        a = A.load_arena(name)
+        region = a.start_polygon.buffer(-0.085).intersection(a.free_space(0.085))
+        for seed in (1, 2):
+            want = all_pairs(region, n, 0.17, np.random.default_rng(seed))
+            got = A._random_sequential(region, n, 0.17, np.random.default_rng(seed))
+            assert (want is None) == (got is None) and (want is None or np.array_equal(want, got)), (name, seed)

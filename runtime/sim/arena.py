@@ -640,21 +640,30 @@ def _rings(geom):
 
 
 def _random_sequential(region, n: int, sep: float, rng: np.random.Generator, patience: int = 2000):
-    """Random sequential addition; ``None`` once ``patience`` in-region draws in a row fail."""
+    """Random sequential addition; ``None`` once ``patience`` in-region draws in a row fail.
+
+    The accepted centres are bucketed in square cells of side ``sep``, so a candidate is
+    compared only with those of the 3 x 3 cells around it (every centre closer than ``sep``
+    is there): the same decisions as comparing it with all of them, in O(1) instead of O(n)."""
     x0, y0, x1, y1 = region.bounds
     accepted = np.empty((n, 2))
+    cells: dict[tuple[int, int], list[tuple[float, float]]] = {}
     k = 0
     misses = 0
     sep2 = sep * sep
     for _ in range(10000):
         cand = rng.uniform((x0, y0), (x1, y1), size=(512, 2))
-        for p in cand[shapely.contains_xy(region, cand[:, 0], cand[:, 1])]:
-            if k and np.min(np.sum((accepted[:k] - p) ** 2, axis=1)) < sep2:
+        for px, py in cand[shapely.contains_xy(region, cand[:, 0], cand[:, 1])].tolist():
+            cx, cy = math.floor((px - x0) / sep), math.floor((py - y0) / sep)
+            if any((qx - px) ** 2 + (qy - py) ** 2 < sep2
+                   for i in (cx - 1, cx, cx + 1) for j in (cy - 1, cy, cy + 1)
+                   for qx, qy in cells.get((i, j), ())):
                 misses += 1
                 if misses > patience:
                     return None
                 continue
-            accepted[k] = p
+            accepted[k] = (px, py)
+            cells.setdefault((cx, cy), []).append((px, py))
             k += 1
             misses = 0
             if k == n:
