@@ -156,12 +156,15 @@ def arenas() -> str:
     for name in names:
         out, _ = run([fsmlang(), "arena", "path", name, "--json"])
         p = json.loads(out)
+        commands.append(f"fsmlang arena path {name} --json")
+        if p["astar"] is None:  # no goal: no path to measure
+            continue
         rows.append([name, _m(p["astar"]["length_m"]), _m(p["geodesic"]["length_m"]),
                      f"{p['astar']['length_m'] / p['geodesic']['length_m']:.3f}"])
-        commands.append(f"fsmlang arena path {name} --json")
     body = table(["arena", "A* (m)", "geodesic (m)", "A* / geodesic"], rows)
     note = ("A*: 8-connected grid, 5 cm cells, obstacles inflated by the foot-bot's radius, from "
-            "the start area's centroid to the goal. Geodesic: the exact shortest path.")
+            "the start area's centroid to the goal. Geodesic: the exact shortest path. Arenas "
+            "without a goal (the library's) have no path and are left out.")
     return section(commands, body, note)
 
 

@@ -1024,6 +1024,19 @@ def _is_fragment(rel: str) -> bool:
 # =========================================================================== building cases
 
 
+def _mutated_toml(data: dict, muts, ops: dict) -> str:
+    """``data`` with the structural mutations of ``muts`` applied in order (``ops[name]``), dumped
+    as TOML, then the text ones (``text.NAME@seed``)."""
+    text_ops = []
+    for op in muts:
+        name, seed = op.rsplit("@", 1)
+        if name.startswith("text."):
+            text_ops.append(f"{name[5:]}@{seed}")
+        else:
+            data = ops[name](random.Random(int(seed)), data)
+    return mutate_text(dump_toml(data), text_ops)
+
+
 class Fuzzer:
     """Makes and runs cases; ``workdir`` holds every file it writes (the base trace, the cases)."""
 
@@ -1139,14 +1152,7 @@ class Fuzzer:
 
     def _arena(self, index, source, ops, muts, crng) -> Case:
         data = tomllib.loads((REPO / source).read_text(encoding="utf-8"))
-        text_ops = []
-        for op in muts:
-            name, seed = op.rsplit("@", 1)
-            if name.startswith("text."):
-                text_ops.append(f"{name[5:]}@{seed}")
-            else:
-                data = ARENA_OPS[name](random.Random(int(seed)), data)
-        text = mutate_text(dump_toml(data), text_ops)
+        text = _mutated_toml(data, muts, ARENA_OPS)
         cmd = crng.choices(("path", "show", "show-no-paths", "simulate"), weights=(5, 2, 1, 2))[0]
         if cmd == "path":
             argv = ("arena", "path", "arena.toml", "--json")
@@ -1167,14 +1173,7 @@ class Fuzzer:
             # a shipped sweep is hundreds of 100-robot trials: keep one arena and one size
             data["arenas"] = [crng.choice(data.get("arenas") or ["open1"])]
             data["robots"] = [min(data.get("robots") or [100])]
-        text_ops = []
-        for op in muts:
-            name, seed = op.rsplit("@", 1)
-            if name.startswith("text."):
-                text_ops.append(f"{name[5:]}@{seed}")
-            else:
-                data = SPEC_OPS[name](random.Random(int(seed)), data)
-        text = mutate_text(dump_toml(data), text_ops)
+        text = _mutated_toml(data, muts, SPEC_OPS)
         limit = "1" if _cheap_spec(text) else "0"
         argv = ("experiment", "spec.toml", "--workers", "1", "--quiet", "--limit", limit)
         return Case("spec", index, source, ops, {"spec.toml": encode(text)}, (Step(argv),),

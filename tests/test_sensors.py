@@ -184,7 +184,7 @@ def test_no_light_reads_zero_and_one_light_is_the_kernel():
     w = World(one, 30, seed=0, positions=pos, headings=hd)
     got = sense(w).light
     want = kernels.light_kernel(np.ascontiguousarray(w.position), np.ascontiguousarray(w.heading),
-                                3.0, 2.0, 3.0, False, SENSOR_ANGLES)
+                                np.array([[3.0, 2.0, 3.0]]), False, SENSOR_ANGLES)
     assert got.tobytes() == want.tobytes()
     old = sense(World(arena(light=(3.0, 2.0)), 30, seed=0, positions=pos, headings=hd)).light
     assert old.tobytes() == want.tobytes()
@@ -429,8 +429,9 @@ def test_threaded_and_serial_kernels_agree():
         seg = list(zip(rng_[start[i]:start[i + 1]], send[start[i]:start[i + 1]], strict=True))
         assert seg == sorted(seg)
     sa = SENSOR_ANGLES
-    assert np.array_equal(kernels.light_kernel.serial(pos, hd, 1.0, 2.0, 3.0, False, sa),
-                          kernels.light_kernel.threaded(pos, hd, 1.0, 2.0, 3.0, False, sa))
+    lights = np.array([[1.0, 2.0, 3.0], [6.0, 1.0, 2.0]])
+    assert np.array_equal(kernels.light_kernel.serial(pos, hd, lights, False, sa),
+                          kernels.light_kernel.threaded(pos, hd, lights, False, sa))
 
 
 def test_message_lists_on_reused_buffers_are_those_on_fresh_ones():

@@ -288,9 +288,8 @@ class Program:
                 return lambda view: view.tick * view.run.ctx.config.tick
             if e.name == "swarm_size":
                 return lambda view: float(view.run.n)
-            fold = catalogue.PRIMITIVES[e.name].fold
             spec = catalogue.PRIMITIVES[e.name]
-            args = [self._swarm(e.args[a.name], env) for a in spec.args if a.name in e.args]
+            fold, args = spec.fold, [self._swarm(e.args[a.name], env) for a in spec.args if a.name in e.args]
             return lambda view: fold(*(float(a(view)) for a in args))
         raise TypeError(type(e))
 
@@ -523,8 +522,8 @@ class Program:
         return run_all
 
     def _action(self, a):
-        if isinstance(a, m.Act):
-            arg = next(iter(a.args.values())).targets[0] if a.args else None
+        if isinstance(a, m.Act):  # a plain `drop` puts the item down wherever the robot stands
+            arg = next(iter(a.args.values())).targets[0] if a.args else "anywhere" if a.name == "drop" else None
             key = (a.name, arg)
 
             def act(run, idx):
@@ -683,12 +682,7 @@ class Run:
         world = self.ctx.world
         if world is None or not requests:
             return
-        anywhere = requests.get(("drop", None))
-        if anywhere is None:
-            anywhere = requests.get(("drop", "anywhere"))
-        elif ("drop", "anywhere") in requests:
-            anywhere = anywhere | requests[("drop", "anywhere")]
-        nest = requests.get(("drop", "nest"))
+        anywhere, nest = requests.get(("drop", "anywhere")), requests.get(("drop", "nest"))
         if anywhere is not None:
             world.drop(anywhere, "anywhere")
         if nest is not None:

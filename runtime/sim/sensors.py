@@ -104,17 +104,6 @@ def light_readings(position: np.ndarray, heading: np.ndarray, light_position, in
     return np.clip(_light_contribution(pos, heading, light_position, intensity, model), 0.0, 1.0)
 
 
-def light_sum(position: np.ndarray, heading: np.ndarray, lights, model: str = "argos") -> np.ndarray:
-    """The 24 light readings ``(N, 24)`` for every light of ``lights`` (rows ``x, y,
-    intensity``): each light's contribution (see the module docstring) added up, then clamped
-    to [0, 1], as ARGoS's light sensor does. No lights: zeros."""
-    pos = np.asarray(position, dtype=np.float64).reshape(-1, 2)
-    total = np.zeros((len(pos), len(SENSOR_ANGLES)))
-    for x, y, intensity in np.asarray(lights, dtype=np.float64).reshape(-1, 3):
-        total += _light_contribution(pos, heading, (x, y), float(intensity), model)
-    return np.clip(total, 0.0, 1.0)
-
-
 def _light_contribution(pos, heading, light_position, intensity: float, model: str) -> np.ndarray:
     to_light = np.asarray(light_position, dtype=np.float64) - pos
     x = np.hypot(to_light[:, 0], to_light[:, 1])
@@ -413,12 +402,7 @@ class Sensing:
         proximity = kernels.proximity_readings(ray, _PROX_SATURATION, _PROX_A, _PROX_B)
         if cfg.light_model not in ("argos", "paper"):
             raise ValueError(f"unknown light model {cfg.light_model!r} (use 'argos' or 'paper')")
-        if len(self.lights) == 1:
-            lx, ly, li = (float(v) for v in self.lights[0])
-            light = kernels.light_kernel(pos, hd, lx, ly, li, cfg.light_model == "paper",
-                                         SENSOR_ANGLES)
-        else:
-            light = light_sum(pos, hd, self.lights, cfg.light_model)
+        light = kernels.light_kernel(pos, hd, self.lights, cfg.light_model == "paper", SENSOR_ANGLES)
         on_nest = np.asarray(self.arena.nest_contains(pos), dtype=bool)
         timings["sensing"] = timings.get("sensing", 0.0) + perf_counter() - t2
 
@@ -434,5 +418,5 @@ class Sensing:
 
 __all__ = [
     "FOOTBOT_RADIUS", "SENSOR_ANGLES", "Percepts", "Sensing", "edge_grid", "light_readings",
-    "light_sum", "nest_beacon", "proximity_distance", "proximity_reading", "wrap",
+    "nest_beacon", "proximity_distance", "proximity_reading", "wrap",
 ]
