@@ -392,6 +392,18 @@ def test_messages_and_blobs_match_brute_force():
     assert blocked_pairs > 50  # the walls did hide some pairs
 
 
+def test_bearings_of_some_messages_are_those_of_all():
+    """A primitive that reads one message per robot asks for those rows' bearings alone: the
+    same bits as the bearings of every message (which the percepts then need not make)."""
+    rng = np.random.default_rng(5)
+    pos = rng.uniform((0.3, 0.3), (7.7, 3.7), (60, 2))
+    w = world(arena(), pos, rng.uniform(-math.pi, math.pi, 60))
+    rows = rng.choice(len(sense(w).msg_sender), 200)
+    some = sense(w).bearing_at(rows)
+    assert np.array_equal(some, sense(w).msg_bearing[rows])
+    assert some.size == 200 and np.unique(some).size > 100
+
+
 def test_light_kernel_matches_reference():
     a = arena(light=(3.0, 2.0))
     rng = np.random.default_rng(1)

@@ -450,8 +450,10 @@ class Program:
         impl = primitives.IMPLEMENTATIONS[e.name]
         arg_fns = {}
         if spec.kind == "sender":  # inside a predicate: the sender of each message row
-            column = {"sender.range": "msg_range", "sender.bearing": "msg_bearing"}[e.name]
-            return lambda run, sel: getattr(run.percepts, column)[sel]
+            if e.name == "sender.bearing":  # the bearings of these rows alone (see Percepts.bearing_at)
+                return lambda run, sel: (run.percepts.msg_bearing[sel] if isinstance(sel, slice)
+                                         else run.percepts.bearing_at(sel))
+            return lambda run, sel: run.percepts.msg_range[sel]
         for arg in spec.args:
             if arg.name not in e.args:
                 continue

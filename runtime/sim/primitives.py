@@ -416,21 +416,21 @@ def camera_bearing(ctx: Context, target) -> np.ndarray:
     return np.where(k >= 0, ctx.percepts.blob_angle[np.maximum(k, 0)], 0.0)
 
 
-def _picked_points(ctx: Context, k: np.ndarray, distance: np.ndarray, angle: np.ndarray):
+def _picked_points(ctx: Context, k: np.ndarray, distance: np.ndarray, angle_at):
     """(found (N,), robot-frame position (N, 2)): each robot's entry ``k`` (-1 for none) of the
-    percepts' ``distance`` / ``angle`` arrays as a point; (0, 0) where there is none."""
+    percepts' ``distance`` array and ``angle_at(entries)`` as a point; (0, 0) where there is none."""
     found = k >= 0
     xy = np.zeros((ctx.n, 2))
     if found.any():
         kk = k[found]
-        xy[found] = distance[kk, None] * _unit(angle[kk])
+        xy[found] = distance[kk, None] * _unit(angle_at(kk))
     return found, xy
 
 
 def _nearest_point(ctx: Context, target) -> tuple[np.ndarray, np.ndarray]:
     """(found (N,), robot-frame position (N, 2)) of each robot's nearest blob of ``target``."""
     p = ctx.percepts
-    return _picked_points(ctx, _nearest_blob(ctx, target), p.blob_distance, p.blob_angle)
+    return _picked_points(ctx, _nearest_blob(ctx, target), p.blob_distance, p.blob_angle.__getitem__)
 
 
 # --------------------------------------------------------------------------- messages
@@ -691,9 +691,7 @@ def _nearest_sender(ctx: Context, where, within=None) -> tuple[np.ndarray, np.nd
     satisfies ``where`` (messages are ordered by range within each receiver)."""
     p = ctx.percepts
     k = kernels.seg_first(p.msg_start, _msg_mask(ctx, where, within))
-    if not np.count_nonzero(k >= 0):  # msg_bearing is made on first use: not for nothing
-        return np.zeros(ctx.n, dtype=bool), np.zeros((ctx.n, 2))
-    return _picked_points(ctx, k, p.msg_range, p.msg_bearing)
+    return _picked_points(ctx, k, p.msg_range, p.bearing_at)  # the picked messages' bearings alone
 
 
 @_impl("approach_sender")
@@ -718,9 +716,17 @@ def away_from_senders(ctx: Context, where=None, within=None) -> np.ndarray:
     mask = _msg_mask(ctx, where, within)
     if not mask.any():
         return np.zeros((ctx.n, 2))
-    b = ctx.percepts.msg_bearing
+    b = _bearings_of(ctx, mask)
     sums, _ = _sender_sums(ctx, mask, -np.cos(b), -np.sin(b))
     return sums
+
+
+def _bearings_of(ctx: Context, mask: np.ndarray) -> np.ndarray:
+    """(M,) the bearings of the messages ``mask`` picks (0 for the others, which no sum reads)."""
+    rows = np.flatnonzero(mask)
+    b = np.zeros(len(mask))
+    b[rows] = ctx.percepts.bearing_at(rows)
+    return b
 
 
 @_impl("toward_senders")
@@ -728,8 +734,7 @@ def toward_senders(ctx: Context, where=None, within=None) -> np.ndarray:
     mask = _msg_mask(ctx, where, within)
     if not mask.any():
         return np.zeros((ctx.n, 2))
-    p = ctx.percepts
-    b, r = p.msg_bearing, p.msg_range
+    b, r = _bearings_of(ctx, mask), ctx.percepts.msg_range
     sums, count = _sender_sums(ctx, mask, r * np.cos(b), r * np.sin(b))
     centroid = sums / np.maximum(count, 1)[:, None]
     return _normalised(centroid, ctx.arrival)

@@ -151,8 +151,10 @@ class Percepts:
     # on first use (a controller reads a few bytes of each message, see msg_byte)
     payloads: np.ndarray | None = field(default=None, repr=False)
     _msg_data: np.ndarray | None = field(default=None, repr=False)
-    # msg_bearing, (M,) rad in the receiver's frame: given, or made by this on first use
+    # msg_bearing, (M,) rad in the receiver's frame: given, or made by this on first use;
+    # bearings_at(rows) makes those of some rows only (see bearing_at)
     bearings: Callable[[], np.ndarray] | None = field(default=None, repr=False)
+    bearings_at: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
     _msg_bearing: np.ndarray | None = field(default=None, repr=False)
     # carried_kind, (N,) int16: the kind of item each robot carries (-1 none) when sensed; None
     # in an arena without items
@@ -171,6 +173,13 @@ class Percepts:
         if self._msg_bearing is None:
             self._msg_bearing = self.bearings()
         return self._msg_bearing
+
+    def bearing_at(self, rows: np.ndarray) -> np.ndarray:
+        """The bearings of the messages ``rows`` (indices): ``msg_bearing[rows]``, without
+        making every message's bearing when only a few are read."""
+        if self._msg_bearing is None and self.bearings_at is not None:
+            return self.bearings_at(np.asarray(rows, dtype=np.int64))
+        return self.msg_bearing[rows]
 
     @property
     def ground(self) -> np.ndarray:
@@ -413,6 +422,8 @@ class Sensing:
             msg_range=m_range, payloads=payload.copy())
         percepts.bearings = lambda: kernels.message_bearings(percepts.position, percepts.heading,
                                                              m_start, m_send)
+        percepts.bearings_at = lambda rows: kernels.message_bearings_at(
+            percepts.position, percepts.heading, m_recv, m_send, rows)
         return percepts
 
 

@@ -170,12 +170,28 @@ def message_bearings(pos, heading, start, sender):
     out = np.empty(sender.shape[0], dtype=np.float64)
     for r in prange(n):
         for p in range(start[r], start[r + 1]):
-            s = sender[p]
-            if r < s:
-                world = math.atan2(pos[s, 1] - pos[r, 1], pos[s, 0] - pos[r, 0])
-            else:
-                world = math.atan2(pos[r, 1] - pos[s, 1], pos[r, 0] - pos[s, 0]) + math.pi
-            out[p] = _in_frame(world, heading[r])
+            out[p] = _bearing(pos, heading, r, sender[p])
+    return out
+
+
+@numba.njit(cache=True, inline="always")
+def _bearing(pos, heading, r, s):
+    """Robot ``s``'s bearing in robot ``r``'s frame, as :func:`message_bearings` makes it."""
+    if r < s:
+        world = math.atan2(pos[s, 1] - pos[r, 1], pos[s, 0] - pos[r, 0])
+    else:
+        world = math.atan2(pos[r, 1] - pos[s, 1], pos[r, 0] - pos[s, 0]) + math.pi
+    return _in_frame(world, heading[r])
+
+
+@numba.njit(cache=True)
+def message_bearings_at(pos, heading, receiver, sender, rows):
+    """The bearings of the messages ``rows`` alone (the same bits as :func:`message_bearings`):
+    a primitive that reads the bearing of one message per robot needs no more."""
+    out = np.empty(rows.shape[0], dtype=np.float64)
+    for q in range(rows.shape[0]):
+        p = rows[q]
+        out[q] = _bearing(pos, heading, receiver[p], sender[p])
     return out
 
 
