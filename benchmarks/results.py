@@ -181,10 +181,12 @@ def bench() -> str:
         results += json.loads(out)
     phases = list(results[0]["ms_per_tick"])
     rows = [[r["robots"], r["ticks"], f"{r['robot_steps_per_second']:,}",
-             f"{r['real_time_factor']:.2f}", *(f"{r['ms_per_tick'][k]:.2f}" for k in phases),
+             f"{r['real_time_factor']:.2f}", f"{r['steady_real_time_factor'] or 0:.2f}",
+             *(f"{r['ms_per_tick'][k]:.2f}" for k in phases),
              r["threads"], f"{r['peak_memory_mb']:,.0f}", f"{r['kb_per_robot']:.1f}"]
             for r in results]
-    headers = ["robots", "ticks", "robot-steps/s", "× real time", *(f"{k} (ms/tick)" for k in phases),
+    headers = ["robots", "ticks", "robot-steps/s", "× real time", "× real time, last half",
+               *(f"{k} (ms/tick)" for k in phases),
                "numba threads", "peak memory (MB)", "KB per robot"]
     note = ("The paper's controller in an open arena at the paper's density; camera 1 m, "
             "range-and-bearing 3 m with line of sight, 10 physics substeps "

@@ -122,6 +122,27 @@ def test_bench_reports_its_machine_and_memory(capsys):
         assert r["real_time_factor"] > 0 and set(r["ms_per_tick"]) >= {"physics", "sensing", "interpreter"}
 
 
+def test_bench_reports_the_steady_rate_and_says_what_ticks_to_give(capsys):
+    import json
+
+    assert main(["bench", "--robots", "20", "--ticks", "40", "--json"]) == 0
+    (row,) = json.loads(capsys.readouterr().out)
+    assert row["steady_from_tick"] == 20 and row["steady_real_time_factor"] > 0
+    assert main(["bench", "--robots", "20", "--ticks", "40"]) == 0
+    out = capsys.readouterr().out
+    assert "last half" in out and "give --ticks 600 or more" in out
+
+
+def test_bench_guidance_names_the_sizes_whose_rate_still_falls():
+    from runtime.cli.bench import ticks_guidance
+
+    steady = {"robots": 100, "real_time_factor": 30.0, "steady_real_time_factor": 29.0, "steady_from_tick": 300}
+    falling = {"robots": 1000, "real_time_factor": 4.0, "steady_real_time_factor": 3.0, "steady_from_tick": 300}
+    assert "'last half' is the steady rate (ticks 300 on)" in ticks_guidance([steady], 600)
+    said = ticks_guidance([steady, falling], 600)
+    assert "fell over the run at 1,000 robots" in said and "100 robots" not in said
+
+
 def test_a_sparse_trace_still_counts_every_firing(tmp_path):
     from runtime.sim.simulate import trace_meta
     from runtime.sim.world import WorldConfig

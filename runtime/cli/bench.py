@@ -18,6 +18,7 @@ import math
 import os
 import resource
 import sys
+import time
 from pathlib import Path
 
 from fsmlang.errors import UsageError
@@ -73,15 +74,24 @@ def bench_one(graph, n: int, ticks: int) -> dict:
              stop_when_formed=False)
     before = resident_mb()
     simulate(graph, arena, n, seed=1, max_ticks=WARMUP_TICKS, config=config, stop_when_formed=False)
-    result = simulate(graph, arena, n, seed=1, max_ticks=ticks, config=config, stop_when_formed=False)
+    stamps: list[float] = []  # the clock at the end of each tick
+    result = simulate(graph, arena, n, seed=1, max_ticks=ticks, config=config, stop_when_formed=False,
+                      progress=lambda tick: stamps.append(time.perf_counter()))
     wall = sum(result.timings.values())  # the ticks alone: building the world is not counted
     simulated = result.ticks * config.tick
+    # the steady state: the last half of the ticks (the first are cheap: robots still close
+    # together, few seeking or sending), measured from the tick stamps
+    half = len(stamps) // 2
+    steady_wall = stamps[-1] - stamps[half] if len(stamps) >= 4 else 0.0
+    steady = (len(stamps) - 1 - half) * config.tick / steady_wall if steady_wall > 0 else None
     return {
         "robots": n,
         "ticks": result.ticks,
         "wall_seconds": round(wall, 3),
         "robot_steps_per_second": round(n * result.ticks / wall),
         "real_time_factor": round(simulated / wall, 2),
+        "steady_real_time_factor": None if steady is None else round(steady, 2),
+        "steady_from_tick": half,
         "ms_per_tick": {k: round(1000 * v / result.ticks, 3) for k, v in result.timings.items()},
         "cpus": os.cpu_count(),
         "threads": numba.get_num_threads(),
@@ -115,12 +125,32 @@ def bench(args) -> int:
         print(json.dumps(rows, indent=2))
         return 0
     phases = sorted({k for r in rows for k in r["ms_per_tick"]})
-    head = f"{'robots':>7} {'steps/s':>10} {'x real time':>11}  " + " ".join(f"{p:>13}" for p in phases)
+    head = (f"{'robots':>7} {'steps/s':>10} {'x real time':>11} {'last half':>9}  "
+            + " ".join(f"{p:>13}" for p in phases))
     print(f"behaviour {graph.name}; camera 1 m, range-and-bearing 3 m, line of sight on, 10 substeps; "
           f"{rows[0]['cpus']} CPUs, {rows[0]['threads']} numba thread(s)")
     print(head + "   (ms per tick)" + f"{'peak MB':>10} {'KB/robot':>9}")
     for r in rows:
-        print(f"{r['robots']:>7} {r['robot_steps_per_second']:>10,} {r['real_time_factor']:>11.2f}  "
+        steady = r["steady_real_time_factor"]
+        print(f"{r['robots']:>7} {r['robot_steps_per_second']:>10,} {r['real_time_factor']:>11.2f} "
+              f"{'-' if steady is None else f'{steady:.2f}':>9}  "
               + " ".join(f"{r['ms_per_tick'].get(p, 0):>13.3f}" for p in phases)
               + f"{'':15}{r['peak_memory_mb']:>10,.0f} {r['kb_per_robot']:>9,.1f}")
+    print(ticks_guidance(rows, args.ticks))
     return 0
+
+
+def ticks_guidance(rows: list[dict], ticks: int) -> str:
+    """What the rates mean for this --ticks: the first ticks are cheaper than the steady state."""
+    slower = [r for r in rows if r["steady_real_time_factor"]
+              and r["steady_real_time_factor"] < 0.9 * r["real_time_factor"]]
+    if ticks < 600:
+        return (f"{ticks} ticks: the first ticks are cheap (the robots still close together, few "
+                "seeking or sending); give --ticks 600 or more for the steady rate, and compare "
+                "figures at the same --ticks")
+    if slower:
+        sizes = ", ".join(f"{r['robots']:,}" for r in slower)
+        return (f"the rate still fell over the run at {sizes} robots (last half over 10% slower): "
+                "give more --ticks for the steady rate; compare figures at the same --ticks")
+    return (f"{ticks} ticks: 'last half' is the steady rate (ticks {rows[0]['steady_from_tick']} on); "
+            "compare figures at the same --ticks")
