@@ -143,6 +143,19 @@ def test_bench_guidance_names_the_sizes_whose_rate_still_falls():
     assert "fell over the run at 1,000 robots" in said and "100 robots" not in said
 
 
+@pytest.mark.parametrize("stop, total, says", [
+    ("", None, "until the path settles or every robot is done, at most 30,000 ticks"),
+    ("stop when time > 5s\n", None, "until its stop rule holds, at most 30,000 ticks"),
+    ("stop never\n", 30000, "stop never: 30,000 ticks"),
+])
+def test_the_progress_bar_counts_to_the_cap_only_when_the_run_goes_there(stop, total, says):
+    import fsmlang
+    from runtime.cli.simulate import expected_work
+
+    graph = fsmlang.load(f"behavior t\n{stop}state A initial terminal {{ led red }}\n", "t.fsm")
+    assert expected_work(graph, 30000) == (total, says)
+
+
 def test_a_sparse_trace_still_counts_every_firing(tmp_path):
     from runtime.sim.simulate import trace_meta
     from runtime.sim.world import WorldConfig

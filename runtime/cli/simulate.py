@@ -25,6 +25,17 @@ def progress_bar(total: int, desc: str, enabled: bool):
     return bar, advance
 
 
+def expected_work(graph, max_ticks: int) -> tuple[int | None, str]:
+    """The progress bar's total (None: unknown, the run may end before the cap) and what ends
+    the run, in words."""
+    cap = f"at most {max_ticks:,} ticks"
+    if graph.stop is None:
+        return None, f"until the path settles or every robot is done, {cap}"
+    if graph.stop.when is None:
+        return max_ticks, f"stop never: {max_ticks:,} ticks"
+    return None, f"until its stop rule holds, {cap}"
+
+
 def simulate_arguments(p) -> None:
     from runtime.cli.replay import add_replay_options
 
@@ -81,7 +92,11 @@ def simulate(args) -> int:
              "light_model": args.light_model}  # each checked by its option's type
     failures = {"fraction": args.fail, "from": args.fail_from, "until": args.fail_until} if args.fail else None
     desc = f"{graph.name} @ {arena.name}"
-    bar, advance = progress_bar(args.max_ticks, desc, not args.quiet)
+    # A run that may end early has no known length: the bar counts ticks and says what ends it
+    # (an estimate from the tick cap would read as hours to go); `stop never` runs to the cap.
+    total, ends = expected_work(graph, args.max_ticks)
+    bar, advance = progress_bar(total, f"{desc} ({ends})", not args.quiet)
+    desc = f"{desc} ({ends})"
 
     def compiling(kernel, done):
         bar.set_description(desc if kernel is None else
