@@ -32,6 +32,31 @@ def test_chain_needs_every_link_within_range_and_in_sight():
     assert chain(_line()[:2], NEST, GOAL, 1.0, wall) is None  # the middle link is blocked
 
 
+def test_the_quick_refusal_of_a_chain_agrees_with_the_full_search(monkeypatch):
+    """chain() turns away scenes with no robot in range of the nest or of the goal before it
+    searches; on random scenes (links at exactly the range included) it answers as the search."""
+    import runtime.sim.metrics as metrics_module
+
+    rng = np.random.default_rng(4)
+    wall = shapely.box(1.3, -0.2, 1.4, 0.2)
+    scenes = []
+    for _ in range(300):
+        k = int(rng.integers(1, 7))
+        pts = rng.uniform((-0.3, -0.4), (3.0, 0.4), (k, 2))
+        if rng.random() < 0.5:  # a chain-like line from nest to goal, some links too long
+            xs = np.arange(1, k + 1) * 2.7 / (k + 1) + rng.uniform(-0.15, 0.15, k)
+            pts = np.column_stack([xs, rng.uniform(-0.3, 0.3, k)])
+        if rng.random() < 0.3:  # a robot exactly one range from the nest
+            a = rng.uniform(-1.0, 1.0)
+            pts[0] = np.asarray(NEST) + [np.cos(a), np.sin(a)]
+        scenes.append((pts, None if rng.random() < 0.5 else wall))
+    quick = [chain(p, NEST, GOAL, 1.0, w) for p, w in scenes]
+    monkeypatch.setattr(metrics_module, "no_end_links", lambda *a: False)
+    full = [chain(p, NEST, GOAL, 1.0, w) for p, w in scenes]  # the search alone
+    assert quick == full
+    assert sum(q is None for q in quick) > 50 and sum(q is not None for q in quick) > 50
+
+
 def test_formation_needs_the_path_for_hold_ticks():
     mt = _metrics()
     for tick in range(4):

@@ -39,8 +39,11 @@ from scipy.spatial import cKDTree
 def chain(points: np.ndarray, nest: tuple[float, float], goal: tuple[float, float], link_range: float,
           obstacles) -> tuple[float, list[tuple[float, float]]] | None:
     """Shortest nest -> points -> goal chain with links <= ``link_range`` and line of sight."""
-    nodes = np.vstack([np.asarray(nest, float)[None], np.asarray(points, float).reshape(-1, 2),
-                       np.asarray(goal, float)[None]])
+    points = np.asarray(points, float).reshape(-1, 2)
+    nest_xy, goal_xy = np.asarray(nest, float), np.asarray(goal, float)
+    if no_end_links(points, nest_xy, goal_xy, link_range):
+        return None  # most ticks before a path forms
+    nodes = np.vstack([nest_xy[None], points, goal_xy[None]])
     k = len(nodes)
     pairs = cKDTree(nodes).query_pairs(link_range, output_type="ndarray")
     i, j = pairs[:, 0], pairs[:, 1]
@@ -60,6 +63,15 @@ def chain(points: np.ndarray, nest: tuple[float, float], goal: tuple[float, floa
         route.append(tuple(float(c) for c in nodes[at]))
         at = pred[at]
     return float(dist[k - 1]), route[::-1]
+
+
+def no_end_links(points: np.ndarray, nest: np.ndarray, goal: np.ndarray, link_range: float) -> bool:
+    """Whether no chain can start or end: no point within ``link_range`` of the nest, or none
+    of the goal (and the two farther apart than that). A necessary condition for :func:`chain`
+    to find none, with a margin so that rounding never turns away a link the search would take."""
+    reach = link_range * (1.0 + 1e-9)
+    return bool(np.hypot(*(goal - nest)) > reach and not (
+        (np.hypot(*(points - nest).T) <= reach).any() and (np.hypot(*(points - goal).T) <= reach).any()))
 
 
 @dataclass
