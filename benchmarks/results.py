@@ -137,12 +137,19 @@ def main_job() -> str:
                         f"fsmlang simulate {behavior} --json")
         out, wall = run([fsmlang(), "simulate", behavior, "--json"], env)
         s = json.loads(out)
+    with tempfile.TemporaryDirectory() as cold:  # to the first tick alone (issue 21's cold start)
+        env = dict(os.environ, NUMBA_CACHE_DIR=f"{cold}/numba", XDG_CACHE_HOME=f"{cold}/xdg")
+        commands.append(f"NUMBA_CACHE_DIR=$(mktemp -d) XDG_CACHE_HOME=$(mktemp -d) "
+                        f"fsmlang simulate {behavior} --max-ticks 1 --json")
+        _, first_tick = run([fsmlang(), "simulate", behavior, "--max-ticks", "1", "--json"], env)
     headers = ["behaviour", "arena", "robots", "seed", "formed", "formation tick", "path (m)",
                "ticks", "active robot-s", "engaged robots", "simulation (s)", "whole command (s)"]
     body = table(headers, rows)
     body += (f"\n\nWith empty caches (the first run on a machine, while numba compiles the "
              f"kernels and lark builds the parser tables) the first command took "
-             f"{wall:.1f} s in all ({s['wall_seconds']:.1f} s of simulation).\n")
+             f"{wall:.1f} s in all ({s['wall_seconds']:.1f} s of simulation); a run of one tick "
+             f"with empty caches, {first_tick:.1f} s (the time to the first tick: mostly numba "
+             f"compiling the kernels a tick uses).\n")
     note = ("*simulation*: the summary's `wall_seconds` (the ticks); *whole command*: the "
             "process from start to exit, imports included. Ticks are 0.1 s of simulated time.")
     return section(commands, body, note)

@@ -1,0 +1,81 @@
+"""Where a first run's time goes before its first tick: numba compiling the simulator's kernels.
+
+    python benchmarks/cold_start.py [--behavior FILE] [--robots N] [--ticks T]
+
+Runs the behaviour (default: behaviors/subgoal.fsm in open1, 100 robots, 1 tick) in a child
+process with an empty numba cache and an empty parser cache, as on a fresh machine, and prints
+the child's wall time from start to exit and, per kernel, the seconds numba spent compiling it
+(outermost compilations only: a kernel's helpers count in it). Kernels compile in the order a
+tick first calls them, so the first one also pays numba's own start-up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CHILD = r"""
+import json, sys, time
+from numba.core import event
+
+compiled, stack = {}, []
+
+
+class Timer(event.Listener):
+    def on_start(self, ev):
+        fn = getattr(ev.data.get("dispatcher"), "py_func", None)
+        stack.append((f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__name__', '?')}",
+                      time.perf_counter()))
+
+    def on_end(self, ev):
+        name, t0 = stack.pop()
+        if not stack:
+            compiled[name] = compiled.get(name, 0.0) + time.perf_counter() - t0
+
+
+event.register("numba:compile", Timer())
+import runtime
+from runtime.sim.arena import load_arena
+import fsmlang
+
+behavior, robots, ticks = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+runtime.simulate(fsmlang.load(behavior), load_arena("open1"), robots=robots, seed=1, max_ticks=ticks)
+print(json.dumps(compiled))
+"""
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--behavior", default=str(ROOT / "behaviors" / "subgoal.fsm"))
+    p.add_argument("--robots", type=int, default=100)
+    p.add_argument("--ticks", type=int, default=1)
+    args = p.parse_args(argv)
+    with tempfile.TemporaryDirectory() as cold:
+        env = dict(os.environ, NUMBA_CACHE_DIR=f"{cold}/numba", XDG_CACHE_HOME=f"{cold}/xdg")
+        t0 = time.perf_counter()
+        done = subprocess.run([sys.executable, "-c", CHILD, args.behavior, str(args.robots),
+                               str(args.ticks)], env=env, cwd=ROOT, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+    if done.returncode != 0:
+        print(done.stderr.strip().splitlines()[-1] if done.stderr.strip() else "the run failed",
+              file=sys.stderr)
+        return 1
+    compiled = json.loads(done.stdout.strip().splitlines()[-1])
+    total = sum(compiled.values())
+    print(f"{Path(args.behavior).name}, {args.robots} robots, {args.ticks} tick(s), empty caches: "
+          f"{wall:.1f} s from start to exit, {total:.1f} s of it compiling {len(compiled)} kernels")
+    for name, seconds in sorted(compiled.items(), key=lambda kv: -kv[1]):
+        print(f"{seconds:7.2f} s  {name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
