@@ -14,6 +14,7 @@ from the repository root with the Python running this script (its `fsmlang` scri
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import os
 import platform
@@ -206,10 +207,24 @@ def sweep(spec: str, out_dir: str, extra: list[str] | None = None) -> tuple[str,
     extra = extra or []
     argv = [fsmlang(), "experiment", spec, *extra, "--out", out_dir, "--workers", "2", "--quiet",
             "--resume"]
-    run(argv)
+    before = _stored_trials(out_dir)
+    _, wall = run(argv)
+    ran = _stored_trials(out_dir) - before
     text = (ROOT / out_dir / "table.md").read_text()
     text = re.sub(r"^(#+) ", lambda m: "#" * (len(m.group(1)) + 2) + " ", text, flags=re.M)
+    if ran:  # the sweep's speed (issue 21): only when this command ran trials
+        text += (f"\nThis command ran {ran} trials in {wall / 60:.1f} min with 2 workers: "
+                 f"{ran * 3600 / wall:.0f} trials per hour.\n")
     return " ".join(["fsmlang", *argv[1:]]), text
+
+
+def _stored_trials(out_dir: str) -> int:
+    """The trials a sweep's folder holds (the rows of its trials.csv; 0 before its first run)."""
+    path = ROOT / out_dir / "trials.csv"
+    if not path.exists():
+        return 0
+    with path.open(newline="") as f:
+        return max(0, sum(1 for _ in csv.reader(f)) - 1)
 
 
 def table3() -> str:
