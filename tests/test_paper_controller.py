@@ -22,11 +22,11 @@ def _rewrote(run, *fields):
         run.versions[name] = run.versions.get(name, 0) + 1
 
 
-def _swarm(behavior, n, seed, params=None, positions=None, headings=None, arena="open1"):
+def _swarm(behavior, n, seed, params=None, positions=None, headings=None, arena="open1", config=None):
     """A behaviour's program running in ``arena`` for ``n`` robots: (program, world, run,
     percepts of tick 0), stepped by hand as ``runtime.sim.simulate`` does."""
     program = Program(load(behavior).graph, params)
-    world = World(load_arena(arena), n, seed=seed, positions=positions, headings=headings)
+    world = World(load_arena(arena), n, seed=seed, positions=positions, headings=headings, config=config)
     ctx = primitives.Context(percepts=None, tick=0, seed=seed, n=n, config=world.config)
     run = program.start(n, seed, ctx)
     return program, world, run, world.sense(np.full(n, palette.OFF), run.payload())
@@ -140,10 +140,12 @@ class Chain:
     With ``state="Optimisation2"`` the chain is a formed path whose robots have done their
     alignment pass (in that state for 100 s, sending `formed`)."""
 
-    def __init__(self, positions, chain: int, params=None, state: str = "Subgoal", arena: str = "open1"):
+    def __init__(self, positions, chain: int, params=None, state: str = "Subgoal", arena: str = "open1",
+                 config=None):
         n = len(positions)
         self.program, self.world, self.run, self.percepts = _swarm(
-            SUBGOAL, n, seed=3, params=params, positions=positions, headings=np.zeros(n), arena=arena)
+            SUBGOAL, n, seed=3, params=params, positions=positions, headings=np.zeros(n), arena=arena,
+            config=config)
         self.labels = {label: i for i, label in enumerate(self.program.labels)}
         self.step()  # tick 0: every robot enters the initial state (Exploring)
         run = self.run
@@ -155,8 +157,11 @@ class Chain:
             run.vars["placed"][k] = True
             run.vars["optimising"][k] = state != "Subgoal"
             run.vars["anchor_id"][k] = goal_anchor if k == 0 else k - 1
+            run.vars["anchor_at"][k] = 0.0  # heard at the start, as a subgoal's `on entry` notes
             run.vars["my_hops"][k] = run.fields["hops"][k] = k + 1
             run.fields["formed"][k] = formed
+        if formed:  # the nest end hears `formed` for good, as from a nest end beyond the scene
+            run.vars["formed_at"][chain - 1] = 1e9
         run.vars["explore_budget"][chain:] = 100.0  # the others explore for 100 s
         _rewrote(run, "hops", "robot_id", "formed")
         leds = np.full(n, palette.OFF)  # what the camera sees this first tick: the chain's colours
@@ -182,11 +187,34 @@ def test_a_broken_link_travels_to_the_chains_nest_end_which_then_is_the_part_sti
     assert c.states() == ["Subgoal"] * 5  # a chain at 70 cm steps stands
     assert c.run.fields["tail"].tolist() == [False, False, False, False, True]
     c.world.fail([2])  # robot 2 stops and falls silent: robots 3 and 4 have lost the goal side
-    c.step(10)
+    c.step(30)  # each waits msg_grace (1 s) before it takes its anchor for lost
     states = c.states()
     assert states[3] == states[4] == "Recovery"  # 3 lost its anchor, then 4 (3 left the chain)
     assert states[:2] == ["Subgoal", "Subgoal"] and c.run.vars["placed"][:2].all()
     assert c.run.fields["tail"][:2].tolist() == [False, True]  # robot 1 is the nest end again
+
+
+def test_a_chain_stands_while_range_and_bearing_drops_a_fifth_of_its_messages():
+    from runtime.sim.config import WorldConfig
+
+    c = Chain(_line(1, 2, 3, 4, 5), chain=5, config=WorldConfig(rab_drop=0.2))
+    c.step(300)
+    assert c.states() == ["Subgoal"] * 5  # no robot took a dropped message for a lost anchor
+    assert c.run.transition_counts[c.labels["f"]] == 0
+    assert c.run.fields["tail"].tolist() == [False, False, False, False, True]
+
+
+def test_a_formed_path_that_breaks_withdraws_formed_and_grows_again_from_the_part_linked_to_the_goal():
+    c = Chain(_line(1, 2, 3, 4, 5), chain=5, state="Optimisation2")
+    c.step(20)
+    assert c.run.fields["formed"].tolist() == [True] * 5  # relayed from the nest end (robot 4)
+    c.world.fail([2])
+    c.step(200)
+    states = c.states()
+    assert states[3] == states[4] == "Recovery"  # lost their anchor, one after the other
+    assert states[0] == "Optimisation2" and states[1] == "Subgoal"  # robot 1 is the nest end again
+    assert c.run.fields["formed"][[0, 1]].tolist() == [False, False]  # no longer formed
+    assert c.run.vars["placed"][1] and c.run.fields["tail"][1]  # and the chain grows from it
 
 
 def test_a_placed_subgoal_pushed_beyond_hold_range_walks_back_toward_its_anchor():
