@@ -214,7 +214,8 @@ def faults() -> str:
     c1, t1 = sweep("experiments/fault_tolerance.toml", "out/results-faults")
     c2, t2 = sweep("experiments/fault_tolerance.toml", "out/results-faults-hard",
                    ["--arenas", "obstacle1,complex1"])
-    note = "10% of the robots fail (stop, go dark, fall silent) at random ticks in the first 10,000."
+    note = ("10% of the robots fail (stop, go dark, fall silent) at random ticks in the first 10,000, "
+            "and range-and-bearing drops 20% of the messages.")
     return section([c1, c2], t1 + "\n" + t2, note)
 
 
