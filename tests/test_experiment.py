@@ -457,3 +457,15 @@ def test_metric_options_replace_the_specs_metrics(tmp_path):
     assert list(spec.metrics) == ["energy", "c"] and spec.metrics["c"]["within"] == pytest.approx(0.3)
     spec, _ = load_spec(str(path), _overrides(parse([str(path)])))
     assert list(spec.metrics) == ["order"]
+
+
+def test_what_docs_say_of_the_papers_own_table_iii():
+    """docs/experiments.md: in Table III task allocation is sooner in six environments of eight
+    (not 1 and 6), though the text says 87.5%; its reduction column's mean is the text's 61.93%."""
+    table = paper.PAPER_TABLE_III
+    sooner = sorted(row["env"] for row in table.values() if row["time_ta"] < row["time_subgoal"])
+    assert sooner == [2, 3, 4, 5, 7, 8] and paper.PAPER_SUMMARY["ta_faster_pct"] == 87.5
+    mean = statistics.mean(row["resource_reduction_pct"] for row in table.values())
+    assert mean == pytest.approx(paper.PAPER_SUMMARY["mean_resource_reduction_pct"], abs=0.05)
+    text = (Path(__file__).resolve().parents[1] / "docs" / "experiments.md").read_text()
+    assert "six of its eight environments (not in 1 and 6), 75%" in text
