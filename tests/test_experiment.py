@@ -469,3 +469,22 @@ def test_what_docs_say_of_the_papers_own_table_iii():
     assert mean == pytest.approx(paper.PAPER_SUMMARY["mean_resource_reduction_pct"], abs=0.05)
     text = (Path(__file__).resolve().parents[1] / "docs" / "experiments.md").read_text()
     assert "six of its eight environments (not in 1 and 6), 75%" in text
+
+
+def test_an_interrupted_pool_stops_the_trials_in_flight():
+    """Ctrl-C in a pool sweep: the workers running trials are stopped, not waited for (the
+    process would otherwise hang until they finish, after saying it was interrupted)."""
+    processes = []
+    with pytest.raises(KeyboardInterrupt):
+        with executors.open_executor("local", 2) as (ex, _, _):
+            running = [ex.submit(time.sleep, 120) for _ in range(2)]
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and not (
+                    all(f.running() for f in running) and len(ex._processes) == 2
+                    and all(p.is_alive() for p in ex._processes.values())):
+                time.sleep(0.05)
+            processes = list(ex._processes.values())
+            raise KeyboardInterrupt
+    for proc in processes:
+        proc.join(timeout=20)
+    assert len(processes) == 2 and not any(proc.is_alive() for proc in processes)

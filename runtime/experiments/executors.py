@@ -149,7 +149,10 @@ def open_executor(executor: str | None, workers: int | None, timeout: float | No
 
 
 def _kill_pool(ex) -> None:
+    # the workers first: shutdown() forgets them (and the interpreter's exit would then wait for
+    # the trials in flight to finish, minutes after the sweep said it was interrupted)
+    processes = list((getattr(ex, "_processes", None) or {}).values())
     ex.shutdown(wait=False, cancel_futures=True)
-    for proc in list((getattr(ex, "_processes", None) or {}).values()):  # stop trials in flight now
+    for proc in processes:  # stop trials in flight now
         if proc.is_alive():
             proc.terminate()
