@@ -485,6 +485,24 @@ def test_an_interrupted_pool_stops_the_trials_in_flight():
                 time.sleep(0.05)
             processes = list(ex._processes.values())
             raise KeyboardInterrupt
-    for proc in processes:
-        proc.join(timeout=20)
-    assert len(processes) == 2 and not any(proc.is_alive() for proc in processes)
+    assert len(processes) == 2
+    deadline = time.monotonic() + 20
+    while not all(_gone(proc.pid) for proc in processes) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert all(_gone(proc.pid) for proc in processes)
+
+
+def _gone(pid: int) -> bool:
+    """Whether process ``pid`` has exited (a zombie not yet reaped counts). Not is_alive(): the
+    pool's own thread reaps its workers, and a Process that lost that race reads alive."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] in ("Z", "X")
+    except FileNotFoundError:
+        return True
+    except OSError:  # no /proc: ask the kernel whether the pid is there
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        return False
