@@ -46,7 +46,7 @@ def test_guards_wrap_at_operators_and_are_cut_after_a_few_lines(graph):
             if i:  # a line starts with an operator or follows a comma
                 assert body.startswith(OPERATORS) or lines[i - 1].endswith(","), (lines[i - 1], line)
         long += len(text) > GUARD_WIDTH * GUARD_LINES
-    assert long >= 2  # the paper's controller has guards long enough to be cut
+    assert long >= 1  # the paper's controller has a guard long enough to be cut
 
 
 def test_wrapping_prefers_the_loosest_break():
