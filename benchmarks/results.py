@@ -181,6 +181,13 @@ def check() -> str:
     return section(["python benchmarks/check_bench.py"], "```\n" + out.strip() + "\n```")
 
 
+def steady(row: dict) -> str:
+    """The rate over the last half of a bench row's ticks; a dash where the row has none (too
+    few ticks to tell)."""
+    rate = row["steady_real_time_factor"]
+    return "–" if rate is None else f"{rate:.2f}"
+
+
 def bench() -> str:
     commands = [["--robots", "100,1000", "--ticks", "600"], ["--robots", "10000,100000", "--ticks", "5"]]
     results = []
@@ -189,7 +196,7 @@ def bench() -> str:
         results += json.loads(out)
     phases = list(results[0]["ms_per_tick"])
     rows = [[r["robots"], r["ticks"], f"{r['robot_steps_per_second']:,}",
-             f"{r['real_time_factor']:.2f}", f"{r['steady_real_time_factor'] or 0:.2f}",
+             f"{r['real_time_factor']:.2f}", steady(r),
              *(f"{r['ms_per_tick'][k]:.2f}" for k in phases),
              r["threads"], f"{r['peak_memory_mb']:,.0f}", f"{r['kb_per_robot']:.1f}"]
             for r in results]

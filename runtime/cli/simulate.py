@@ -95,8 +95,8 @@ def simulate(args) -> int:
     # A run that may end early has no known length: the bar counts ticks and says what ends it
     # (an estimate from the tick cap would read as hours to go); `stop never` runs to the cap.
     total, ends = expected_work(graph, args.max_ticks)
-    bar, advance = progress_bar(total, f"{desc} ({ends})", not args.quiet)
     desc = f"{desc} ({ends})"
+    bar, advance = progress_bar(total, desc, not args.quiet)
 
     def compiling(kernel, done):
         bar.set_description(desc if kernel is None else
