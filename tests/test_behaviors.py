@@ -12,6 +12,7 @@ from fsmlang import model as m
 from fsmlang.builder import load
 from fsmlang.diagnostics import render_text
 from fsmlang.printer import led_colours
+from runtime.sim.interpreter import walk
 
 ROOT = Path(__file__).resolve().parent.parent
 BEHAVIORS = sorted((ROOT / "behaviors").glob("*.fsm"))
@@ -143,8 +144,11 @@ def test_completion_is_checked_before_anything_else(ta):
 
 def test_message_layout_is_the_papers_data_array(ta):
     msg = ta.message
-    assert (msg.name, msg.size) == ("Data", 10)
+    assert (msg.name, msg.size) == ("Data", 14)  # the paper's ten bytes, then our goal's place
     f = {x.name: x for x in msg.fields}
+    assert [(f[k].offset, f[k].encoding, f[k].type) for k in ("goal_x", "goal_y")] == [
+        (10, "u16", "length"), (12, "u16", "length")]
+    assert f["goal_x"].scale == pytest.approx(0.01)  # in cm: 0 .. 655 m
     assert (f["explore_time"].offset, f["explore_time"].encoding, f["explore_time"].size) == (0, "u16", 2)
     assert f["explore_time"].type == "duration" and f["explore_time"].scale == pytest.approx(0.1)
     assert (f["robot_id"].offset, f["robot_id"].encoding, f["robot_id"].size) == (5, "u16", 2)
@@ -173,7 +177,11 @@ def test_both_controllers_share_the_fragment(ta, subgoal):
     # the shared states are the same, call-site keys included (their random draws are the same)
     for name in ["ReturnToNest", "Subgoal", "Optimisation1", "Optimisation2", "Recovery", "Resting"]:
         assert ta.state(name).model_dump() == subgoal.state(name).model_dump(), name
-    assert ta.state("Exploring").motion == subgoal.state("Exploring").motion
+    # Exploring moves `outward`, which each behaviour says: every call of the controller without
+    # task allocation is in the one with it, at the same site (the same random draws)
+    calls = [{(n.name, n.site) for n in walk(g.state("Exploring").motion) if isinstance(n, m.Call)}
+             for g in (subgoal, ta)]
+    assert calls[0] < calls[1] and "wander" in {name for name, _ in calls[0]}
 
 
 PAPER_FILES = [ROOT / "behaviors" / p for p in

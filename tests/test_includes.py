@@ -47,6 +47,21 @@ def test_a_fragment_in_the_project_is_included(capsys, tmp_path):
     assert [p.name for p in compiled.graph.params] == ["gap"]
 
 
+def test_a_fragment_moves_as_the_let_of_the_behaviour_that_includes_it(capsys, tmp_path):
+    root = project(tmp_path)
+    (root / "common").mkdir()
+    (root / "common" / "part.fsm").write_text(
+        'fragment part\nstate Out initial {\n  led red\n  move outward * 5cm/s\n}\n')
+    for name, let in (("toward", "toward_light"), ("away", "away_from_light")):
+        (root / "behaviors" / f"{name}.fsm").write_text(
+            f'behavior {name}\ninclude "../common/part.fsm"\nlet outward = {let}\n')
+        motion = load(root / "behaviors" / f"{name}.fsm").graph.states[0].motion
+        assert let in motion.model_dump_json()  # the fragment's move, with this behaviour's let
+    (root / "behaviors" / "none.fsm").write_text('behavior none\ninclude "../common/part.fsm"\n')
+    code, out = check(capsys, root / "behaviors" / "none.fsm")
+    assert code == 1 and "part.fsm:4:8: E204 `outward` is not defined" in out
+
+
 def test_an_absolute_path_is_refused_and_nothing_of_it_is_shown(capsys, tmp_path):
     secret = tmp_path / "secret.fsm"
     secret.write_text(SECRET)

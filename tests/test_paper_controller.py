@@ -1,5 +1,7 @@
 """The paper's controllers in the simulator: scenario tests (the long ones marked slow; CI runs them all)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import shapely
@@ -8,6 +10,7 @@ from fsmlang import palette
 from fsmlang.builder import load
 from runtime.sim import primitives
 from runtime.sim.arena import load_arena
+from runtime.sim.config import WorldConfig
 from runtime.sim.interpreter import Program
 from runtime.sim.simulate import simulate
 from runtime.sim.world import World
@@ -26,6 +29,7 @@ def _swarm(behavior, n, seed, params=None, positions=None, headings=None, arena=
     """A behaviour's program running in ``arena`` for ``n`` robots: (program, world, run,
     percepts of tick 0), stepped by hand as ``runtime.sim.simulate`` does."""
     program = Program(load(behavior).graph, params)
+    config = replace(config or WorldConfig(), rab_bytes=program.message_size)  # as simulate() does
     world = World(load_arena(arena), n, seed=seed, positions=positions, headings=headings, config=config)
     ctx = primitives.Context(percepts=None, tick=0, seed=seed, n=n, config=world.config)
     run = program.start(n, seed, ctx)
@@ -73,7 +77,7 @@ def test_task_allocation_engages_n_robots_and_rests_the_others():
     assert needed >= 3  # n = s*t/v + delta, delta = 3
     assert counts[labels["m"]] == needed  # exactly the first n answering robots are engaged
     assert int(run.vars["engaged"].sum()) == needed
-    # the others hear the termination and rest in the nest (l); no engaged robot rests by l
+    # the others hear the termination and rest (l), wherever they are; no engaged robot rests by l
     # (engaged robots rest only once the path is formed, a)
     rested_by_l = np.zeros(n, bool)
     engaged_rested_by_l = np.zeros(n, bool)
@@ -195,7 +199,6 @@ def test_a_broken_link_travels_to_the_chains_nest_end_which_then_is_the_part_sti
 
 
 def test_a_chain_stands_while_range_and_bearing_drops_a_fifth_of_its_messages():
-    from runtime.sim.config import WorldConfig
 
     c = Chain(_line(1, 2, 3, 4, 5), chain=5, config=WorldConfig(rab_drop=0.2))
     c.step(300)
@@ -295,3 +298,63 @@ def test_a_deciding_robot_that_lost_patience_rests_without_relaying_a_terminatio
     labels = program.labels
     assert [labels[f] for f in run.fired[:2]] == ["l", "l"]  # both rest in the nest
     assert run.fields["terminate"].tolist() == [False, True, True]  # only robot 1 relays it
+
+
+def test_the_founder_sends_where_the_goal_is_and_the_robot_it_engages_heads_there():
+    # Robot 0 explores toward open1's goal from 1.3 m short of it, 60 s into its trip; robot 1 is
+    # deciding below it, where the light's field (from the nest, at the left) points down and
+    # right: only the goal's place takes it up toward the goal.
+    goal = np.array(load_arena("open1").goal)
+    n = 2
+    program, world, run, percepts = _swarm(TA, n, seed=3, positions=[tuple(goal - [1.3, 0.0]), (4.6, 0.8)],
+                                           headings=np.array([0.0, np.pi / 2]))
+    labels = program.labels
+    wheels, leds, payload = run.step(percepts, world.alive)  # tick 0: both enter Exploring
+    run.vars["trip_start"][0] = -60.0
+    run.vars["explore_budget"][0] = 100.0
+    run.state[1] = program.state_index["DecisionMaking"]
+    fired = []
+    for _ in range(300):
+        percepts = world.step(wheels, leds, payload)
+        wheels, leds, payload = run.step(percepts, world.alive)
+        fired += [(i, labels[f]) for i, f in enumerate(run.fired) if f >= 0]
+        if (1, "m") in fired:
+            break
+    assert fired[:2] == [(0, "j"), (1, "m")], fired  # robot 0 founds the goal, engages robot 1
+    sent = np.array([run.fields["goal_x"][0], run.fields["goal_y"][0]])
+    assert np.hypot(*(sent - goal)) < 0.05  # its position plus the camera's range and bearing
+    assert run.vars["goal_known"][1]
+    noted = np.array([run.fields["goal_x"][1], run.fields["goal_y"][1]])
+    assert np.hypot(*(noted - sent)) < 0.015  # as sent: in whole centimetres
+    start = world.position[1].copy()
+    for _ in range(100):  # 10 s at up to 10 cm/s
+        percepts = world.step(wheels, leds, payload)
+        wheels, leds, payload = run.step(percepts, world.alive)
+    assert run.state[1] == program.state_index["Exploring"]
+    assert np.hypot(*(world.position[1] - goal)) < np.hypot(*(start - goal)) - 0.5
+    assert world.position[1][1] > start[1] + 0.15  # up: the light's field would take it down
+
+
+def test_a_deciding_robot_that_hears_the_termination_off_the_nest_rests_at_once_and_goes_home():
+    arena = load_arena("open1")
+    n = 2  # robot 0 deciding mid-arena; robot 1 beside it, resting, relays a termination
+    program, world, run, percepts = _swarm(TA, n, seed=4, positions=[(4.0, 2.0), (4.6, 2.0)],
+                                           headings=np.array([np.pi, 0.0]))
+    wheels, leds, payload = run.step(percepts, world.alive)
+    percepts = world.step(wheels, leds, payload)
+    run.state[:] = [program.state_index["DecisionMaking"], program.state_index["Resting"]]
+    run.entered_tick[:] = run.tick
+    run.vars["rest_for"][1] = 1e5
+    run.fields["terminate"][1] = True
+    _rewrote(run, "terminate")
+    percepts = world.sense(np.full(n, palette.OFF), run.payload())
+    assert not arena.nest_contains(world.position[0])
+    wheels, leds, payload = run.step(percepts, world.alive)
+    assert program.labels[run.fired[0]] == "l"
+    light = np.array(arena.light_position)
+    before = np.hypot(*(world.position[0] - light))
+    for _ in range(150):
+        percepts = world.step(wheels, leds, payload)
+        wheels, leds, payload = run.step(percepts, world.alive)
+    assert run.state[0] == program.state_index["Resting"]
+    assert np.hypot(*(world.position[0] - light)) < before - 0.5  # resting, it walks up the light
