@@ -144,7 +144,7 @@ def test_completion_is_checked_before_anything_else(ta):
 
 def test_message_layout_is_the_papers_data_array(ta):
     msg = ta.message
-    assert (msg.name, msg.size) == ("Data", 14)  # the paper's ten bytes, then our goal's place
+    assert (msg.name, msg.size) == ("Data", 16)  # the paper's ten bytes, then our goal's place and anchor
     f = {x.name: x for x in msg.fields}
     assert [(f[k].offset, f[k].encoding, f[k].type) for k in ("goal_x", "goal_y")] == [
         (10, "u16", "length"), (12, "u16", "length")]

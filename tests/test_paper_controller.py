@@ -160,14 +160,14 @@ class Chain:
             run.entered_tick[k] = run.tick - (1000 if formed else 0)
             run.vars["placed"][k] = True
             run.vars["optimising"][k] = state != "Subgoal"
-            run.vars["anchor_id"][k] = goal_anchor if k == 0 else k - 1
+            run.vars["anchor_id"][k] = run.fields["anchor"][k] = goal_anchor if k == 0 else k - 1
             run.vars["anchor_at"][k] = 0.0  # heard at the start, as a subgoal's `on entry` notes
             run.vars["my_hops"][k] = run.fields["hops"][k] = k + 1
             run.fields["formed"][k] = formed
         if formed:  # the nest end hears `formed` for good, as from a nest end beyond the scene
             run.vars["formed_at"][chain - 1] = 1e9
         run.vars["explore_budget"][chain:] = 100.0  # the others explore for 100 s
-        _rewrote(run, "hops", "robot_id", "formed")
+        _rewrote(run, "hops", "anchor", "robot_id", "formed")
         leds = np.full(n, palette.OFF)  # what the camera sees this first tick: the chain's colours
         leds[:chain] = palette.COLOUR_INDEX["red_yellow" if formed else "red"]
         self.percepts = self.world.sense(leds, run.payload())
