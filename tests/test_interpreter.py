@@ -292,3 +292,22 @@ def test_group_by_key_is_a_stable_sort_of_the_kept_indices():
         want = robots[order]
         assert ordered.dtype == want.dtype and np.array_equal(ordered, want)
         assert np.array_equal(bounds, np.searchsorted(state[robots][order], np.arange(n_states + 1)))
+
+
+def test_a_value_read_while_a_variable_is_written_is_not_kept_for_its_new_value():
+    # `reach` is read (by a call kept under its version) while it is assigned: the value kept
+    # is of the old `reach`, and the same call after the write reads the new one
+    prog = program("""
+        var reach: length = 1m
+        var seen_after: bool = false
+        every tick {
+          reach = if camera.sees(red, within: reach) then 0.1m else 1m
+          seen_after = camera.sees(red, within: reach)
+        }
+        state A initial terminal { led black }
+    """)
+    run = start(prog, 1)
+    red = palette.TARGET_INDEX["red"]
+    run.step(quiet(1, blobs=[(0, red, 0.5, 0.0)]), np.ones(1, bool))
+    assert run.vars["reach"].tolist() == [0.1]
+    assert run.vars["seen_after"].tolist() == [False]  # the red blob is 0.5 m away

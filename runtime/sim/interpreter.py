@@ -563,7 +563,6 @@ class Program:
         def assign(run, idx):
             if idx.size == 0:
                 return
-            run.versions[name] = run.versions.get(name, 0) + 1
             store = getattr(run, table)[name]
             v = value(run, idx)
             if op == "=":
@@ -572,6 +571,9 @@ class Program:
                 store[idx] = store[idx] + v
             else:
                 store[idx] = store[idx] - v
+            # after the write: what the value read of `name` (cached under its version) is of
+            # the old values, and must not stand for the new ones
+            run.versions[name] = run.versions.get(name, 0) + 1
 
         return assign
 
