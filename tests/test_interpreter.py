@@ -311,3 +311,26 @@ def test_a_value_read_while_a_variable_is_written_is_not_kept_for_its_new_value(
     run.step(quiet(1, blobs=[(0, red, 0.5, 0.0)]), np.ones(1, bool))
     assert run.vars["reach"].tolist() == [0.1]
     assert run.vars["seen_after"].tolist() == [False]  # the red blob is 0.5 m away
+
+
+def test_predicates_over_every_robots_messages_read_the_receivers_values_as_written():
+    # every robot alive: the rows are a slice, and the receivers' `x` over them is kept for
+    # the tick, until `x` is written
+    prog = program(MESSAGE + """
+        var x = 1
+        var before = 0
+        var after = 0
+        every tick {
+          level = id + 1
+          before = received.count(where: level == x)
+          x = x + 1
+          after = received.count(where: level == x)
+        }
+        state A initial terminal { led black }
+    """)
+    run = start(prog, 3)
+    # robot 0 hears robots 1 and 2 (levels 2, 3), robot 2 hears robot 0 (level 1)
+    msgs = [(0, 1, 0.5, 0.0, [0, 0, 2]), (0, 2, 0.6, 0.0, [0, 0, 3]), (2, 0, 0.5, 0.0, [0, 0, 1])]
+    run.step(quiet(3, messages=msgs), ALIVE)
+    assert run.vars["before"].tolist() == [0, 0, 1]
+    assert run.vars["after"].tolist() == [1, 0, 0]

@@ -350,7 +350,7 @@ class Program:
                 if slot in self._message_slots:  # bound in this predicate: one value per message row
                     return lambda run, sel: run.message_locals[slot]
                 if message:
-                    return lambda run, sel: run.locals[slot][run.percepts.msg_receiver[sel]]
+                    return lambda run, sel: run.at_receivers("locals", slot, sel)
                 return lambda run, sel: run.locals[slot][sel]
             if e.scope == "param":
                 return lambda run, sel: run.params[name]
@@ -358,7 +358,7 @@ class Program:
                 return lambda run, sel: run.received(name)[sel]
             table = "vars" if e.scope == "var" else "fields"
             if message:
-                return lambda run, sel: getattr(run, table)[name][run.percepts.msg_receiver[sel]]
+                return lambda run, sel: run.at_receivers(table, name, sel)
             return lambda run, sel: getattr(run, table)[name][sel]
         if isinstance(e, m.Call):
             return self._call(e, message)
@@ -727,15 +727,35 @@ class Run:
         idx = np.flatnonzero(alive)
         return bool(idx.size) and bool(_holds(program.stop_when(self, idx), idx).all())
 
-    def message_rows(self, robots: np.ndarray) -> np.ndarray:
-        """Rows of this tick's messages received by ``robots`` (in CSR order)."""
+    def message_rows(self, robots: np.ndarray) -> np.ndarray | slice:
+        """Rows of this tick's messages received by ``robots`` (sorted, as every selection of
+        robots is), in CSR order. Consecutive robots (every robot alive, say) receive a run of
+        rows: a slice, which reads the rows' values as views instead of gathering them."""
         start = self.percepts.msg_start
+        if robots.size and robots[-1] - robots[0] == robots.size - 1:
+            return slice(int(start[robots[0]]), int(start[robots[-1] + 1]))
         first, count = start[robots], start[robots + 1] - start[robots]
         total = int(count.sum())
         if total == 0:
             return np.zeros(0, dtype=np.int64)
         offsets = np.repeat(first - np.cumsum(count) + count, count)
         return offsets + np.arange(total)
+
+    def at_receivers(self, table: str, name, sel) -> np.ndarray:
+        """A robot's own value (``table``: "vars", "fields" or "locals", by name or slot) for
+        the message rows ``sel``: its receiver's. Over a slice of rows it is read from the
+        value for every row, gathered once per tick and version of what it reads, which
+        the message predicates of the tick share."""
+        values = getattr(self, table)[name]
+        receiver = self.percepts.msg_receiver
+        if not isinstance(sel, slice):
+            return values[receiver[sel]]
+        version = _local_key(name) if table == "locals" else name
+        key = ("\0receivers", table, name, self.versions.get(version, 0))
+        every = self.cache.get(key)
+        if every is None:
+            every = self.cache[key] = values[receiver]
+        return every[sel]
 
     def received(self, name: str) -> np.ndarray:
         """A field's value in every message received this tick (SI units)."""
