@@ -479,6 +479,9 @@ class Program:
         # key); random ones keep their site.
         site = (e.site,) if random else e.model_dump_json()
         args = [(name, fn, pred_args.get(name)) for name, fn in arg_fns.items()]
+        # a message argument read on a slice of rows is kept by its text and what it reads
+        row_keys = {name: (e.args[name].model_dump_json(), sorted(_reads(e.args[name]) - inner))
+                    for name in arg_fns if name in pred_args}
 
         def whole(run, robots):
             """The primitive for every robot (see above)."""
@@ -494,11 +497,8 @@ class Program:
                 elif cacheable:
                     kwargs[name] = fn(run, slice(None))
                 else:
-                    rows = run.message_rows(robots)
-                    full = np.zeros(len(run.percepts.msg_receiver),
-                                    dtype=bool if kind == "pred" else np.float64)
-                    full[rows] = fn(run, rows)
-                    kwargs[name] = full
+                    text, arg_reads = row_keys[name]
+                    kwargs[name] = run.over_rows(fn, kind, run.message_rows(robots), text, arg_reads)
             value = impl(run.ctx, **kwargs)
             if cacheable:
                 run.cache[key] = value
@@ -740,6 +740,23 @@ class Run:
             return np.zeros(0, dtype=np.int64)
         offsets = np.repeat(first - np.cumsum(count) + count, count)
         return offsets + np.arange(total)
+
+    def over_rows(self, fn, kind: str, rows, text: str, reads) -> np.ndarray:
+        """A message argument (``kind`` "pred" or "per_message") for every row of this tick's
+        messages: ``fn`` on ``rows``, zero elsewhere. On a slice of rows it is kept for the tick
+        by its ``text`` and the versions of what it ``reads``: the queries that share a
+        predicate (``from_follower``, say) compute it once."""
+        key = None
+        if isinstance(rows, slice):
+            key = ("\0rows", kind, text, rows.start, rows.stop, *[self.versions.get(v, 0) for v in reads])
+            full = self.cache.get(key)
+            if full is not None:
+                return full
+        full = np.zeros(len(self.percepts.msg_receiver), dtype=bool if kind == "pred" else np.float64)
+        full[rows] = fn(self, rows)
+        if key is not None:
+            self.cache[key] = full
+        return full
 
     def at_receivers(self, table: str, name, sel) -> np.ndarray:
         """A robot's own value (``table``: "vars", "fields" or "locals", by name or slot) for
