@@ -334,3 +334,25 @@ def test_predicates_over_every_robots_messages_read_the_receivers_values_as_writ
     run.step(quiet(3, messages=msgs), ALIVE)
     assert run.vars["before"].tolist() == [0, 0, 1]
     assert run.vars["after"].tolist() == [1, 0, 0]
+
+
+def test_a_guard_over_robots_with_others_between_reads_their_own_messages():
+    # robots 0 and 2 wait in A, robot 1 in B: their rows span robot 1's message, which the
+    # predicate is evaluated on (a slice of rows) but the guard never reads
+    prog = program(MESSAGE + """
+        var x = 0
+        state A initial { led black }
+        state B { led red }
+        state Heard terminal { led blue }
+        transition split: A -> B when id == 1 and time_in_state < 0.05s then { x = 1 }
+        transition hear: A -> Heard when received.any(where: level == x + 2)
+        transition b_hear: B -> Heard when received.any(where: level == x + 5)
+    """)
+    run = start(prog, 3)
+    run.step(quiet(3), ALIVE)  # robot 1 to B (its x is 1)
+    # robots 0 and 2 hear level 2; robot 1 hears level 2 too, which is not x + 5 = 6 for it
+    msgs = [(0, 1, 0.5, 0.0, [0, 0, 2]), (1, 0, 0.5, 0.0, [0, 0, 2]), (2, 1, 0.5, 0.0, [0, 0, 3])]
+    run.step(quiet(3, messages=msgs), ALIVE)
+    assert [prog.state_names[s] for s in run.state] == ["Heard", "B", "A"]
+    assert run.message_rows(np.array([0, 2])) == slice(0, 3)  # the guard's rows: a slice
+    assert run.message_rows(np.array([1])) == slice(1, 2)

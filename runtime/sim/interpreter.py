@@ -729,15 +729,21 @@ class Run:
 
     def message_rows(self, robots: np.ndarray) -> np.ndarray | slice:
         """Rows of this tick's messages received by ``robots`` (sorted, as every selection of
-        robots is), in CSR order. Consecutive robots (every robot alive, say) receive a run of
-        rows: a slice, which reads the rows' values as views instead of gathering them."""
+        robots is), in CSR order; or the run of rows from the first robot's to the last's, a
+        slice, where the robots' own rows are at least half of it (all of it for consecutive
+        robots: every robot alive, say). A slice reads the rows' values as views, and costs
+        less to evaluate a predicate on than gathering the robots' rows; the rows between are
+        other robots' messages, whose values the robots asked for never read."""
         start = self.percepts.msg_start
-        if robots.size and robots[-1] - robots[0] == robots.size - 1:
+        if robots.size == 0:
+            return np.zeros(0, dtype=np.int64)
+        if robots[-1] - robots[0] == robots.size - 1:  # consecutive: no need to count
             return slice(int(start[robots[0]]), int(start[robots[-1] + 1]))
         first, count = start[robots], start[robots + 1] - start[robots]
         total = int(count.sum())
-        if total == 0:
-            return np.zeros(0, dtype=np.int64)
+        span = slice(int(first[0]), int(start[robots[-1] + 1]))
+        if 2 * total >= span.stop - span.start:
+            return span
         offsets = np.repeat(first - np.cumsum(count) + count, count)
         return offsets + np.arange(total)
 
