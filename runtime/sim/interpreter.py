@@ -468,8 +468,9 @@ class Program:
         reads = sorted(_reads(e) - inner)
         pred_args = {a.name: a.type for a in spec.args if a.type in ("pred", "per_message")}
         # A predicate over messages that reads robot state is evaluated on the deciding robots'
-        # messages only; everything else is computed once per tick for the whole swarm and kept
-        # until an action changes what it reads (the versions of those names).
+        # messages only (kept, with the query's value, where those are a slice of rows: see
+        # Run.message_rows); everything else is computed once per tick for the whole swarm and
+        # kept until an action changes what it reads (the versions of those names).
         cacheable = not (reads and pred_args)
         # Primitives marked `per_site` (random ones, and those keeping per-robot state between
         # ticks) belong to their call site: each site draws its own numbers, keeps its own state.
@@ -485,8 +486,15 @@ class Program:
 
         def whole(run, robots):
             """The primitive for every robot (see above)."""
+            rows = None if cacheable else run.message_rows(robots)
+            key = None
             if cacheable:
                 key = (site, *[run.versions.get(v, 0) for v in reads]) if reads else site
+            elif isinstance(rows, slice) and not random:
+                # the same query on the same rows, nothing it reads written since: the same
+                # value (a random one draws again, as it did)
+                key = (site, rows.start, rows.stop, *[run.versions.get(v, 0) for v in reads])
+            if key is not None:
                 value = run.cache.get(key)
                 if value is not None:
                     return value
@@ -498,9 +506,9 @@ class Program:
                     kwargs[name] = fn(run, slice(None))
                 else:
                     text, arg_reads = row_keys[name]
-                    kwargs[name] = run.over_rows(fn, kind, run.message_rows(robots), text, arg_reads)
+                    kwargs[name] = run.over_rows(fn, kind, rows, text, arg_reads)
             value = impl(run.ctx, **kwargs)
-            if cacheable:
+            if key is not None:
                 run.cache[key] = value
             return value
 
