@@ -292,3 +292,67 @@ def test_group_by_key_is_a_stable_sort_of_the_kept_indices():
         want = robots[order]
         assert ordered.dtype == want.dtype and np.array_equal(ordered, want)
         assert np.array_equal(bounds, np.searchsorted(state[robots][order], np.arange(n_states + 1)))
+
+
+def test_a_value_read_while_a_variable_is_written_is_not_kept_for_its_new_value():
+    # `reach` is read (by a call kept under its version) while it is assigned: the value kept
+    # is of the old `reach`, and the same call after the write reads the new one
+    prog = program("""
+        var reach: length = 1m
+        var seen_after: bool = false
+        every tick {
+          reach = if camera.sees(red, within: reach) then 0.1m else 1m
+          seen_after = camera.sees(red, within: reach)
+        }
+        state A initial terminal { led black }
+    """)
+    run = start(prog, 1)
+    red = palette.TARGET_INDEX["red"]
+    run.step(quiet(1, blobs=[(0, red, 0.5, 0.0)]), np.ones(1, bool))
+    assert run.vars["reach"].tolist() == [0.1]
+    assert run.vars["seen_after"].tolist() == [False]  # the red blob is 0.5 m away
+
+
+def test_predicates_over_every_robots_messages_read_the_receivers_values_as_written():
+    # every robot alive: the rows are a slice, and the receivers' `x` over them is kept for
+    # the tick, until `x` is written
+    prog = program(MESSAGE + """
+        var x = 1
+        var before = 0
+        var after = 0
+        every tick {
+          level = id + 1
+          before = received.count(where: level == x)
+          x = x + 1
+          after = received.count(where: level == x)
+        }
+        state A initial terminal { led black }
+    """)
+    run = start(prog, 3)
+    # robot 0 hears robots 1 and 2 (levels 2, 3), robot 2 hears robot 0 (level 1)
+    msgs = [(0, 1, 0.5, 0.0, [0, 0, 2]), (0, 2, 0.6, 0.0, [0, 0, 3]), (2, 0, 0.5, 0.0, [0, 0, 1])]
+    run.step(quiet(3, messages=msgs), ALIVE)
+    assert run.vars["before"].tolist() == [0, 0, 1]
+    assert run.vars["after"].tolist() == [1, 0, 0]
+
+
+def test_a_guard_over_robots_with_others_between_reads_their_own_messages():
+    # robots 0 and 2 wait in A, robot 1 in B: their rows span robot 1's message, which the
+    # predicate is evaluated on (a slice of rows) but the guard never reads
+    prog = program(MESSAGE + """
+        var x = 0
+        state A initial { led black }
+        state B { led red }
+        state Heard terminal { led blue }
+        transition split: A -> B when id == 1 and time_in_state < 0.05s then { x = 1 }
+        transition hear: A -> Heard when received.any(where: level == x + 2)
+        transition b_hear: B -> Heard when received.any(where: level == x + 5)
+    """)
+    run = start(prog, 3)
+    run.step(quiet(3), ALIVE)  # robot 1 to B (its x is 1)
+    # robots 0 and 2 hear level 2; robot 1 hears level 2 too, which is not x + 5 = 6 for it
+    msgs = [(0, 1, 0.5, 0.0, [0, 0, 2]), (1, 0, 0.5, 0.0, [0, 0, 2]), (2, 1, 0.5, 0.0, [0, 0, 3])]
+    run.step(quiet(3, messages=msgs), ALIVE)
+    assert [prog.state_names[s] for s in run.state] == ["Heard", "B", "A"]
+    assert run.message_rows(np.array([0, 2])) == slice(0, 3)  # the guard's rows: a slice
+    assert run.message_rows(np.array([1])) == slice(1, 2)

@@ -350,7 +350,7 @@ class Program:
                 if slot in self._message_slots:  # bound in this predicate: one value per message row
                     return lambda run, sel: run.message_locals[slot]
                 if message:
-                    return lambda run, sel: run.locals[slot][run.percepts.msg_receiver[sel]]
+                    return lambda run, sel: run.at_receivers("locals", slot, sel)
                 return lambda run, sel: run.locals[slot][sel]
             if e.scope == "param":
                 return lambda run, sel: run.params[name]
@@ -358,7 +358,7 @@ class Program:
                 return lambda run, sel: run.received(name)[sel]
             table = "vars" if e.scope == "var" else "fields"
             if message:
-                return lambda run, sel: getattr(run, table)[name][run.percepts.msg_receiver[sel]]
+                return lambda run, sel: run.at_receivers(table, name, sel)
             return lambda run, sel: getattr(run, table)[name][sel]
         if isinstance(e, m.Call):
             return self._call(e, message)
@@ -468,8 +468,9 @@ class Program:
         reads = sorted(_reads(e) - inner)
         pred_args = {a.name: a.type for a in spec.args if a.type in ("pred", "per_message")}
         # A predicate over messages that reads robot state is evaluated on the deciding robots'
-        # messages only; everything else is computed once per tick for the whole swarm and kept
-        # until an action changes what it reads (the versions of those names).
+        # messages only (kept, with the query's value, where those are a slice of rows: see
+        # Run.message_rows); everything else is computed once per tick for the whole swarm and
+        # kept until an action changes what it reads (the versions of those names).
         cacheable = not (reads and pred_args)
         # Primitives marked `per_site` (random ones, and those keeping per-robot state between
         # ticks) belong to their call site: each site draws its own numbers, keeps its own state.
@@ -479,11 +480,21 @@ class Program:
         # key); random ones keep their site.
         site = (e.site,) if random else e.model_dump_json()
         args = [(name, fn, pred_args.get(name)) for name, fn in arg_fns.items()]
+        # a message argument read on a slice of rows is kept by its text and what it reads
+        row_keys = {name: (e.args[name].model_dump_json(), sorted(_reads(e.args[name]) - inner))
+                    for name in arg_fns if name in pred_args}
 
         def whole(run, robots):
             """The primitive for every robot (see above)."""
+            rows = None if cacheable else run.message_rows(robots)
+            key = None
             if cacheable:
                 key = (site, *[run.versions.get(v, 0) for v in reads]) if reads else site
+            elif isinstance(rows, slice) and not random:
+                # the same query on the same rows, nothing it reads written since: the same
+                # value (a random one draws again, as it did)
+                key = (site, rows.start, rows.stop, *[run.versions.get(v, 0) for v in reads])
+            if key is not None:
                 value = run.cache.get(key)
                 if value is not None:
                     return value
@@ -494,13 +505,10 @@ class Program:
                 elif cacheable:
                     kwargs[name] = fn(run, slice(None))
                 else:
-                    rows = run.message_rows(robots)
-                    full = np.zeros(len(run.percepts.msg_receiver),
-                                    dtype=bool if kind == "pred" else np.float64)
-                    full[rows] = fn(run, rows)
-                    kwargs[name] = full
+                    text, arg_reads = row_keys[name]
+                    kwargs[name] = run.over_rows(fn, kind, rows, text, arg_reads)
             value = impl(run.ctx, **kwargs)
-            if cacheable:
+            if key is not None:
                 run.cache[key] = value
             return value
 
@@ -563,7 +571,6 @@ class Program:
         def assign(run, idx):
             if idx.size == 0:
                 return
-            run.versions[name] = run.versions.get(name, 0) + 1
             store = getattr(run, table)[name]
             v = value(run, idx)
             if op == "=":
@@ -572,6 +579,9 @@ class Program:
                 store[idx] = store[idx] + v
             else:
                 store[idx] = store[idx] - v
+            # after the write: what the value read of `name` (cached under its version) is of
+            # the old values, and must not stand for the new ones
+            run.versions[name] = run.versions.get(name, 0) + 1
 
         return assign
 
@@ -725,15 +735,58 @@ class Run:
         idx = np.flatnonzero(alive)
         return bool(idx.size) and bool(_holds(program.stop_when(self, idx), idx).all())
 
-    def message_rows(self, robots: np.ndarray) -> np.ndarray:
-        """Rows of this tick's messages received by ``robots`` (in CSR order)."""
+    def message_rows(self, robots: np.ndarray) -> np.ndarray | slice:
+        """Rows of this tick's messages received by ``robots`` (sorted, as every selection of
+        robots is), in CSR order; or the run of rows from the first robot's to the last's, a
+        slice, where the robots' own rows are at least half of it (all of it for consecutive
+        robots: every robot alive, say). A slice reads the rows' values as views, and costs
+        less to evaluate a predicate on than gathering the robots' rows; the rows between are
+        other robots' messages, whose values the robots asked for never read."""
         start = self.percepts.msg_start
+        if robots.size == 0:
+            return np.zeros(0, dtype=np.int64)
+        if robots[-1] - robots[0] == robots.size - 1:  # consecutive: no need to count
+            return slice(int(start[robots[0]]), int(start[robots[-1] + 1]))
         first, count = start[robots], start[robots + 1] - start[robots]
         total = int(count.sum())
-        if total == 0:
-            return np.zeros(0, dtype=np.int64)
+        span = slice(int(first[0]), int(start[robots[-1] + 1]))
+        if 2 * total >= span.stop - span.start:
+            return span
         offsets = np.repeat(first - np.cumsum(count) + count, count)
         return offsets + np.arange(total)
+
+    def over_rows(self, fn, kind: str, rows, text: str, reads) -> np.ndarray:
+        """A message argument (``kind`` "pred" or "per_message") for every row of this tick's
+        messages: ``fn`` on ``rows``, zero elsewhere. On a slice of rows it is kept for the tick
+        by its ``text`` and the versions of what it ``reads``: the queries that share a
+        predicate (``from_follower``, say) compute it once."""
+        key = None
+        if isinstance(rows, slice):
+            key = ("\0rows", kind, text, rows.start, rows.stop, *[self.versions.get(v, 0) for v in reads])
+            full = self.cache.get(key)
+            if full is not None:
+                return full
+        full = np.zeros(len(self.percepts.msg_receiver), dtype=bool if kind == "pred" else np.float64)
+        full[rows] = fn(self, rows)
+        if key is not None:
+            self.cache[key] = full
+        return full
+
+    def at_receivers(self, table: str, name, sel) -> np.ndarray:
+        """A robot's own value (``table``: "vars", "fields" or "locals", by name or slot) for
+        the message rows ``sel``: its receiver's. Over a slice of rows it is read from the
+        value for every row, gathered once per tick and version of what it reads, which
+        the message predicates of the tick share."""
+        values = getattr(self, table)[name]
+        receiver = self.percepts.msg_receiver
+        if not isinstance(sel, slice):
+            return values[receiver[sel]]
+        version = _local_key(name) if table == "locals" else name
+        key = ("\0receivers", table, name, self.versions.get(version, 0))
+        every = self.cache.get(key)
+        if every is None:
+            every = self.cache[key] = values[receiver]
+        return every[sel]
 
     def received(self, name: str) -> np.ndarray:
         """A field's value in every message received this tick (SI units)."""
