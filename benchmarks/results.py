@@ -5,6 +5,7 @@ markers. Other sections are left as they are.
     python benchmarks/results.py                  # the quick sections: main, arenas, check, bench
     python benchmarks/results.py main bench       # only these
     python benchmarks/results.py table3 faults    # the sweeps: 240 and 20 trials, long
+    python benchmarks/results.py table3 --stored  # what a sweep's folder holds, no new trial
     python benchmarks/results.py library          # the library's controllers, and their pictures
 
 Every section states the date, the exact commands, the machine and the figures. Commands run
@@ -209,9 +210,14 @@ def bench() -> str:
     return section([" ".join(["fsmlang bench", *argv, "--json"]) for argv in commands], table(headers, rows), note)
 
 
+# --stored: the sweep sections report what their folders hold and run no new trial (a sweep
+# stopped part way, as it stands; its table says how many trials it has).
+STORED = False
+
+
 def sweep(spec: str, out_dir: str, extra: list[str] | None = None) -> tuple[str, str]:
     """Run (or resume) a sweep into out_dir; its command and its table.md, headings demoted."""
-    extra = extra or []
+    extra = (extra or []) + (["--limit", "0"] if STORED else [])
     argv = [fsmlang(), "experiment", spec, *extra, "--out", out_dir, "--workers", "2", "--quiet",
             "--resume"]
     before = _stored_trials(out_dir)
@@ -339,7 +345,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("sections", nargs="*", metavar="SECTION",
                     help=f"any of {', '.join(SECTIONS)} (default: {' '.join(QUICK)})")
+    ap.add_argument("--stored", action="store_true",
+                    help="sweep sections: report the trials stored so far, run none (--limit 0)")
     args = ap.parse_args(argv)
+    global STORED
+    STORED = args.stored
     chosen = args.sections or QUICK
     unknown = [s for s in chosen if s not in SECTIONS]
     if unknown:
