@@ -60,8 +60,17 @@ def test_task_allocation_engages_n_robots_and_rests_the_others():
     labels = {label: i for i, label in enumerate(program.labels)}
     founder_state = program.state_index["GoalFounder"]
     founder = None
+    rested_by_l = np.zeros(n, bool)  # deciding robots rest (l) as soon as they hear the termination
+    engaged_rested_by_l = np.zeros(n, bool)
+
+    def note_rests():
+        by_l = run.fired == labels["l"]
+        rested_by_l[by_l] = True
+        engaged_rested_by_l[by_l & run.vars["engaged"]] = True
+
     for _ in range(20000):
         wheels, leds, payload = run.step(percepts, world.alive)
+        note_rests()
         if founder is None and (run.state == founder_state).any():
             founder = int(np.flatnonzero(run.state == founder_state)[0])
         if founder is not None and run.vars["engaged_count"][founder] >= run.vars["needed"][founder] > 0:
@@ -71,6 +80,7 @@ def test_task_allocation_engages_n_robots_and_rests_the_others():
     for _ in range(5):  # the last engaged robot hears its echo a tick later
         percepts = world.step(wheels, leds, payload)
         wheels, leds, payload = run.step(percepts, world.alive)
+        note_rests()
     counts = run.transition_counts
     needed = int(run.vars["needed"][founder])
     assert counts[labels["j"]] == 1  # one goal founder
@@ -79,14 +89,10 @@ def test_task_allocation_engages_n_robots_and_rests_the_others():
     assert int(run.vars["engaged"].sum()) == needed
     # the others hear the termination and rest (l), wherever they are; no engaged robot rests by l
     # (engaged robots rest only once the path is formed, a)
-    rested_by_l = np.zeros(n, bool)
-    engaged_rested_by_l = np.zeros(n, bool)
     for _ in range(1500):
         percepts = world.step(wheels, leds, payload)
         wheels, leds, payload = run.step(percepts, world.alive)
-        by_l = run.fired == labels["l"]
-        rested_by_l |= by_l
-        engaged_rested_by_l |= by_l & run.vars["engaged"]
+        note_rests()
     resting = run.state == program.state_index["Resting"]
     assert resting.sum() >= 0.8 * (n - needed - 1)
     assert rested_by_l.sum() >= 0.5 * (n - needed - 1)
