@@ -20,6 +20,7 @@ from fsmlang import palette
 from runtime.sim import primitives
 from runtime.sim.arena import Arena
 from runtime.sim.interpreter import Program
+from runtime.sim.kernels.prebuild import prebuild
 from runtime.sim.metrics import Metrics
 from runtime.sim.observer import Observer
 from runtime.sim.sensors import nest_beacon
@@ -104,6 +105,7 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
     tick whether the run ends there; ``record``, per-robot arrays for the trace (name ->
     ``fn(view)``); see :mod:`runtime.sim.observer`."""
     started = wallclock.perf_counter()
+    prebuild()  # a fresh machine: the kernels compile on every core before the first tick
     program = Program(graph, params)
     program.check_arena(arena)  # the item kinds it names
     config = replace(config or WorldConfig(), rab_bytes=program.message_size)  # the layout's bytes

@@ -80,7 +80,8 @@ def neighbour_pairs(pos, radius):
                     i, xi, yi = members[pa], px[pa], py[pa]
                     if m + b1 - b0 > out.shape[0]:
                         grown = np.empty((2 * out.shape[0] + b1 - b0, 2), dtype=np.int64)
-                        grown[:m] = out[:m]
+                        for k in range(m):  # a loop: slice assignment costs seconds of compiling
+                            grown[k, 0], grown[k, 1] = out[k, 0], out[k, 1]
                         out = grown
                     for pb in range(pa + 1 if s == 0 else b0, b1):
                         # written always, kept when close: no branch to mispredict

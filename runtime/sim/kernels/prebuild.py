@@ -1,0 +1,249 @@
+"""Compiling the kernels on every core at once: a fresh machine's first run.
+
+numba compiles a kernel on its first call, one after another, in the process that calls it: the
+first tick on a machine whose cache is empty waits for all of them (tens of seconds on one
+core). :func:`prebuild` compiles the kernels that are not in numba's on-disk cache yet before
+the first tick, spread over the machine's cores: helper processes (forked, so they start
+without importing anything) compile their share with ``cache=True`` and exit; the run then
+loads their machine code from the cache as it would in any later process. Nothing depends on
+it: a kernel missing from the list, or a platform without ``fork``, compiles on its first call
+as before, and the bits are the same either way (the same compiler, the same code). The time to the
+main job's first tick with empty caches: ``python benchmarks/results.py main`` (docs/results.md).
+
+Which kernels with which argument types: ``prebuild.txt`` beside this module, one line per
+signature with the seconds it took to compile (the weights that balance the cores), written by
+``python -m runtime.sim.kernels.prebuild``, which runs the shipped behaviours for a few ticks
+with an empty cache and records what they compiled. tests/test_prebuild.py checks that it lists
+everything the main job compiles.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import sys
+from pathlib import Path
+
+import numba
+from numba import types as nt
+
+MANIFEST = Path(__file__).with_name("prebuild.txt")
+MODULES = ("runtime.sim.kernels.geometry", "runtime.sim.kernels.light", "runtime.sim.kernels.messages",
+           "runtime.sim.kernels.navigation", "runtime.sim.kernels.pairs", "runtime.sim.kernels.proximity",
+           "runtime.sim.kernels.segments", "runtime.sim.rng", "runtime.sim.steering")
+"""The modules whose ``numba.njit`` kernels are listed (imported by the runtime anyway)."""
+
+_done = False
+
+
+def dispatchers() -> dict[str, object]:
+    """Every compiled kernel of :data:`MODULES` by ``module:name`` (both builds of a threaded
+    one); kernels inlined into their callers are left out (never compiled alone)."""
+    import importlib
+
+    from numba.core.registry import CPUDispatcher
+
+    found = {}
+    for module_name in MODULES:
+        module = importlib.import_module(module_name)
+        for value in vars(module).values():
+            for d in (value, getattr(value, "serial", None), getattr(value, "threaded", None)):
+                if (isinstance(d, CPUDispatcher) and d.py_func.__module__ == module_name
+                        and d.targetoptions.get("inline", "never") == "never"):
+                    found[f"{module_name}:{d.py_func.__name__}"] = d
+    return found
+
+
+def encode(t) -> str | None:
+    """A numba type as text: ``float64``, ``float64[2]`` (a C-contiguous writable 2-d array),
+    ``(a, b)`` (a tuple); None for a type this list does not carry."""
+    if isinstance(t, nt.Array):
+        if t.layout != "C" or not t.mutable or not t.aligned or not isinstance(t.dtype, (nt.Number, nt.Boolean)):
+            return None
+        return f"{t.dtype}[{t.ndim}]"
+    if isinstance(t, nt.BaseTuple) and not isinstance(t, nt.BaseNamedTuple):
+        parts = [encode(x) for x in t.types]
+        return None if None in parts else "(" + ", ".join(parts) + ")"
+    if isinstance(t, (nt.Number, nt.Boolean)):
+        return str(t)
+    return None
+
+
+def decode(text: str):
+    """The numba type of :func:`encode`'s text."""
+    text = text.strip()
+    if text.startswith("("):
+        return nt.Tuple(tuple(decode(part) for part in _split(text[1:-1])))
+    if text.endswith("]"):
+        dtype, ndim = text[:-1].split("[")
+        return nt.Array(_scalar(dtype), int(ndim), "C")
+    return _scalar(text)
+
+
+def _scalar(name: str):
+    t = getattr(nt, "boolean" if name == "bool" else name, None)
+    if not isinstance(t, (nt.Number, nt.Boolean)):
+        raise ValueError(f"not a scalar type: {name}")
+    return t
+
+
+def _split(text: str) -> list[str]:
+    """``a, (b, c), d`` -> ``["a", "(b, c)", "d"]``."""
+    parts, depth, start = [], 0, 0
+    for i, ch in enumerate(text):
+        depth += (ch == "(") - (ch == ")")
+        if ch == "," and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    if text[start:].strip():
+        parts.append(text[start:])
+    return parts
+
+
+def read_manifest(path: Path = MANIFEST) -> list[tuple[str, float, tuple]]:
+    """``(kernel, seconds, argument types)`` per line of the list; none when it is missing."""
+    if not path.is_file():
+        return []
+    entries = []
+    for line in path.read_text().splitlines():
+        if not line.strip() or line.startswith("#"):
+            continue
+        kernel, seconds, args = line.split("\t")
+        entries.append((kernel, float(seconds), tuple(decode(a) for a in _split(args))))
+    return entries
+
+
+def _cached(dispatcher, sig) -> bool:
+    """Whether numba's on-disk cache holds this signature's machine code: its index has the key
+    a call would look up (numba's own cache, read without loading the code)."""
+    cache = getattr(dispatcher, "_cache", None)
+    try:
+        key = cache._index_key(tuple(sig), dispatcher.targetctx.codegen())
+        return key in cache._cache_file._load_index()
+    except Exception:  # another numba's cache, or none: leave it to the first call, as without us
+        return True
+
+
+def shares(cold: list[tuple[str, float, tuple]], k: int) -> list[list[tuple[str, float, tuple]]]:
+    """``cold`` in ``k`` shares of about equal compile time (the longest first, each to the
+    share with least so far); one kernel's signatures stay in one share, so no two processes
+    write the same kernel's cache index."""
+    by_kernel: dict[str, list] = {}
+    for entry in cold:
+        by_kernel.setdefault(entry[0], []).append(entry)
+    groups = sorted(by_kernel.values(), key=lambda g: -sum(e[1] for e in g))
+    out: list[list] = [[] for _ in range(k)]
+    load = [0.0] * k
+    for g in groups:
+        i = load.index(min(load))
+        out[i].extend(g)
+        load[i] += sum(e[1] for e in g)
+    return [s for s in out if s]
+
+
+def _compile(share, found) -> None:
+    for kernel, _, sig in share:
+        try:
+            found[kernel].compile(sig)
+        except Exception:  # a signature no call uses any more: a real call compiles its own types
+            pass          # and reports its own errors, as without this list
+
+
+def _helper(share, found) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the run's to handle, not ours
+    _compile(share, found)
+
+
+def prebuild(processes: int | None = None) -> int:
+    """Compile the listed kernels missing from numba's cache over ``processes`` processes (this
+    one included; default: the CPUs this process may use), once per process; returns how many
+    signatures were missing. Helpers only where ``fork`` is safe (Linux) and this process may
+    have children (not a daemon); elsewhere this process compiles them, as its first calls
+    would."""
+    global _done
+    if _done:
+        return 0
+    _done = True
+    if os.environ.get("NUMBA_DISABLE_JIT") == "1":
+        return 0
+    found = dispatchers()
+    cold = [e for e in read_manifest() if e[0] in found and not _cached(found[e[0]], e[2])]
+    if not cold:
+        return 0
+    forks = sys.platform.startswith("linux") and not multiprocessing.current_process().daemon
+    k = (processes or len(os.sched_getaffinity(0))) if forks else 1
+    parts = shares(cold, max(1, min(k, len(cold))))
+    ctx = multiprocessing.get_context("fork") if forks else None
+    helpers = [ctx.Process(target=_helper, args=(share, found), daemon=True) for share in parts[1:]]
+    for p in helpers:
+        p.start()
+    _compile(parts[0], found)
+    for p in helpers:
+        p.join()
+    return len(cold)
+
+
+SCENES = (("behaviors/subgoal.fsm", "open1", 100, 300, {}),
+          ("behaviors/subgoal.fsm", "obstacle2", 100, 300, {"light_model": "paper"}),
+          ("behaviors/subgoal_task_allocation.fsm", "complex1", 100, 300, {"rab_noise": 0.01, "rab_drop": 0.1}),
+          *((f"behaviors/library/{name}.fsm", arena, 20, 100, {}) for name, arena in (
+              ("aggregation", "aggregation"), ("dispersion", "dispersion"), ("flocking", "flocking"),
+              ("foraging", "foraging"), ("perception", "perception"))))
+"""What the list is recorded from: the paper's controllers in an open and two obstacle arenas,
+the library's each in its own arena (behaviour, arena, robots, ticks, world)."""
+
+
+def record(path: Path = MANIFEST) -> int:
+    """Run :data:`SCENES` in this process (its numba cache empty: run it with
+    ``NUMBA_CACHE_DIR`` set to an empty folder) and write every kernel signature they compiled
+    from Python, with its compile seconds (the kernels it calls included: they compile with it),
+    to ``path``."""
+    import datetime
+    import time
+
+    from numba.core import event
+
+    import fsmlang
+    from runtime.sim.arena import load_arena
+    from runtime.sim.simulate import simulate
+    from runtime.sim.world import WorldConfig
+
+    global _done
+    _done = True  # compiled here, one after another, to time each
+    found = dispatchers()
+    names = {id(d.py_func): k for k, d in found.items()}
+    seconds: dict[tuple[str, tuple], float] = {}  # outermost compiles only: a nested kernel
+    starts: list[tuple[float, str | None]] = []     # compiles with the kernel that calls it
+
+    class Timer(event.Listener):
+        def on_start(self, ev):
+            d = ev.data.get("dispatcher")
+            starts.append((time.perf_counter(), names.get(id(getattr(d, "py_func", None)))))
+
+        def on_end(self, ev):
+            started, kernel = starts.pop()
+            if kernel is not None and not any(k is not None for _, k in starts):
+                key = (kernel, tuple(ev.data.get("args")))
+                seconds[key] = seconds.get(key, 0.0) + time.perf_counter() - started
+
+    with event.install_listener("numba:compile", Timer()):
+        for behavior, arena, robots, ticks, world in SCENES:
+            simulate(fsmlang.load(behavior), load_arena(arena), robots, seed=1, max_ticks=ticks,
+                     config=WorldConfig(**world), stop_when_formed=False)
+    lines = []
+    for (kernel, sig), took in sorted(seconds.items(), key=lambda kv: (kv[0][0], str(kv[0][1]))):
+        text = [encode(t) for t in sig]
+        if None not in text:
+            lines.append(f"{kernel}\t{took:.2f}\t{', '.join(text)}")
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    path.write_text(f"# kernel\tcompile seconds\targument types; written {stamp} by\n"
+                    f"# NUMBA_CACHE_DIR=$(mktemp -d) python -m runtime.sim.kernels.prebuild (numba {numba.__version__})\n"
+                    + "\n".join(lines) + "\n")
+    return len(lines)
+
+
+if __name__ == "__main__":  # the package's module, not this __main__ copy: its flag is the one read
+    from runtime.sim.kernels import prebuild as module
+
+    print(f"{module.record()} signatures written to {module.MANIFEST}")
