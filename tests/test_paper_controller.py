@@ -252,18 +252,52 @@ def test_a_robot_coming_toward_the_chains_end_from_beyond_it_is_placed_where_it_
 
 
 
+def test_the_nest_end_of_a_formed_path_pushed_out_of_the_nests_sight_walks_back_up_the_light():
+    nest = np.array([1.2, 2.0])  # open1's nest beacon
+    # a formed path, 65 cm links, its nest end 1.05 m from the beacon: out of the camera's range
+    positions = [np.array([5.5 - 0.65 * k, 2.0]) for k in range(6)]
+    c = Chain(positions, chain=6, state="Optimisation2")
+    assert np.hypot(*(c.world.position[5] - nest)) > 1.0
+    c.step(150)
+    assert c.states() == ["Optimisation2"] * 6
+    to_nest = np.hypot(*(c.world.position[5] - nest))
+    assert 0.8 < to_nest <= 0.96  # back within the camera's range, by link_margin, and still
+    assert np.hypot(*(c.world.position[5] - c.world.position[4])) < 0.95  # its link held
+
+
+def test_a_robot_resting_near_the_nest_end_of_a_broken_path_is_recruited_to_close_the_gap():
+    # A chain of two subgoals (robot 1 its nest end, `tail`), and four robots resting 1 m beyond
+    # it toward the nest: 2 and 3 rested when a path formed (they heard `formed`), 4 and 5 never
+    # heard one.
+    positions = _line(1, 2) + [GOAL - [2.4, dy] for dy in (-0.3, -0.1, 0.1, 0.3)]
+    c = Chain(positions, chain=2, params={"repair_chance": 1.0})
+    resting = c.program.state_index["Resting"]
+    for k in range(2, 6):
+        c.run.state[k] = resting
+        c.run.entered_tick[k] = c.run.tick
+        c.run.vars["rest_for"][k] = 1e5
+    c.run.vars["any_formed_at"][[2, 3]] = 0.0
+    c.step(40)
+    assert c.run.fields["tail"][:2].tolist() == [False, True]
+    states = c.states()
+    assert states[4] == states[5] == "Resting"  # no path formed that could have broken
+    assert states[2] != "Resting" and states[3] != "Resting", states  # recruited by w
+    assert c.run.transition_counts[c.labels["w"]] == 2
+
+
 @pytest.mark.slow
 def test_a_formed_path_goes_on_straightening_between_its_fixed_ends():
-    # Five path robots 70 cm apart on the line y = 2 toward the nest, the middle one 30 cm off it.
-    positions = _line(1, 2, 3, 4, 5)
+    # Six path robots 70 cm apart on the line y = 2 from the goal to 80 cm short of the nest
+    # beacon (in its sight), the third one 30 cm off the line.
+    positions = _line(1, 2, 3, 4, 5, 6)
     positions[2] = positions[2] + [0.0, 0.3]
-    c = Chain(positions, chain=5, state="Optimisation2")
+    c = Chain(positions, chain=6, state="Optimisation2")
     start = c.world.position.copy()
     c.step(600)
-    assert c.states() == ["Optimisation2"] * 5
+    assert c.states() == ["Optimisation2"] * 6
     assert np.abs(c.world.position[:, 1] - 2.0).max() < 0.03  # taut along the line
     assert np.hypot(*(c.world.position[0] - start[0])) < 0.01  # the goal end holds
-    assert np.hypot(*(c.world.position[4] - start[4])) < 0.01  # the nest end (no follower) holds
+    assert np.hypot(*(c.world.position[5] - start[5])) < 0.01  # the nest end (no follower) holds
 
 
 @pytest.mark.slow
@@ -271,14 +305,16 @@ def test_a_path_bent_round_a_corner_keeps_its_links_while_it_straightens():
     # obstacle1: a box x 3.6-4.4 m, y 0.8-4.0 m; goal (6.6, 3.2). A formed path comes down the
     # box's right side and passes under it; the straight line between robot 3's neighbours
     # crosses the box, so the midpoint robot 3 heads for lies behind the corner (4.4, 0.8).
-    positions = np.array([[5.85, 2.75], [5.25, 2.2], [4.75, 1.45], [4.7, 0.5], [3.95, 0.4]])
-    c = Chain(positions, chain=5, state="Optimisation2", arena="obstacle1")
+    # It goes on to the nest, its nest end in the nest beacon's sight (1.2, 2.0).
+    positions = np.array([[5.85, 2.75], [5.25, 2.2], [4.75, 1.45], [4.7, 0.55], [3.95, 0.4],
+                          [3.3, 0.7], [2.7, 1.1], [2.1, 1.5], [1.6, 1.8]])
+    c = Chain(positions, chain=9, state="Optimisation2", arena="obstacle1")
     start = c.world.position.copy()
     box = shapely.box(3.6, 0.8, 4.4, 4.0)
     c.step(600)
-    assert c.states() == ["Optimisation2"] * 5
+    assert c.states() == ["Optimisation2"] * 9
     assert np.hypot(*(c.world.position[3] - start[3])) > 0.05  # robot 3 did move toward the corner
-    for k in range(1, 5):  # and every link of the chain is whole at the end
+    for k in range(1, 9):  # and every link of the chain is whole at the end
         link = shapely.LineString([c.world.position[k], c.world.position[k - 1]])
         assert not link.intersects(box) and link.length < 1.0, k
 
