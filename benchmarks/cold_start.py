@@ -5,8 +5,10 @@
 Runs the behaviour (default: behaviors/subgoal.fsm in open1, 100 robots, 1 tick) in a child
 process with an empty numba cache and an empty parser cache, as on a fresh machine, and prints
 the child's wall time from start to exit and, per kernel, the seconds numba spent compiling it
-(outermost compilations only: a kernel's helpers count in it). Kernels compile in the order a
-tick first calls them, so the first one also pays numba's own start-up.
+(outermost compilations only: a kernel's helpers count in it). Before the first tick the run
+compiles the kernels its list names on every core (runtime/sim/kernels/prebuild.py): the seconds
+listed are this process's share; ``--one-process`` turns that off, so that every kernel compiles
+here, in the order a tick first calls them (the first one also pays numba's own start-up).
 """
 
 from __future__ import annotations
@@ -45,8 +47,10 @@ event.register("numba:compile", Timer())
 import runtime
 from runtime.sim.arena import load_arena
 import fsmlang
+from runtime.sim.kernels import prebuild
 
 behavior, robots, ticks = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+prebuild._done = sys.argv[4] == "one"  # done already: each kernel compiles on its first call
 runtime.simulate(fsmlang.load(behavior), load_arena("open1"), robots=robots, seed=1, max_ticks=ticks)
 print(json.dumps(compiled))
 """
@@ -57,12 +61,14 @@ def main(argv=None) -> int:
     p.add_argument("--behavior", default=str(ROOT / "behaviors" / "subgoal.fsm"))
     p.add_argument("--robots", type=int, default=100)
     p.add_argument("--ticks", type=int, default=1)
+    p.add_argument("--one-process", action="store_true",
+                   help="compile every kernel in the run's process, on its first call (no prebuild)")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as cold:
         env = dict(os.environ, NUMBA_CACHE_DIR=f"{cold}/numba", XDG_CACHE_HOME=f"{cold}/xdg")
         t0 = time.perf_counter()
         done = subprocess.run([sys.executable, "-c", CHILD, args.behavior, str(args.robots),
-                               str(args.ticks)], env=env, cwd=ROOT, capture_output=True, text=True)
+                               str(args.ticks), "one" if args.one_process else "all"], env=env, cwd=ROOT, capture_output=True, text=True)
         wall = time.perf_counter() - t0
     if done.returncode != 0:
         print(done.stderr.strip().splitlines()[-1] if done.stderr.strip() else "the run failed",
@@ -70,8 +76,9 @@ def main(argv=None) -> int:
         return 1
     compiled = json.loads(done.stdout.strip().splitlines()[-1])
     total = sum(compiled.values())
+    where = "in this process alone" if args.one_process else "in this process (its share)"
     print(f"{Path(args.behavior).name}, {args.robots} robots, {args.ticks} tick(s), empty caches: "
-          f"{wall:.1f} s from start to exit, {total:.1f} s of it compiling {len(compiled)} kernels")
+          f"{wall:.1f} s from start to exit, {total:.1f} s of it compiling {len(compiled)} kernels {where}")
     for name, seconds in sorted(compiled.items(), key=lambda kv: -kv[1]):
         print(f"{seconds:7.2f} s  {name}")
     return 0

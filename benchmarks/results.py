@@ -4,7 +4,7 @@ markers. Other sections are left as they are.
 
     python benchmarks/results.py                  # the quick sections: main, arenas, check, bench
     python benchmarks/results.py main bench       # only these
-    python benchmarks/results.py table3 faults    # the sweeps: 240 and 20 trials, long
+    python benchmarks/results.py table3 faults    # the sweeps: 240, 80 and 80 trials, long
     python benchmarks/results.py table3 --stored  # what a sweep's folder holds, no new trial
     python benchmarks/results.py library          # the library's controllers, and their pictures
 
@@ -249,10 +249,11 @@ def table3() -> str:
 
 def faults() -> str:
     c1, t1 = sweep("experiments/fault_tolerance.toml", "out/results-faults")
-    c2, t2 = sweep("experiments/fault_tolerance.toml", "out/results-faults-hard",
-                   ["--arenas", "obstacle1,complex1"])
-    note = ("10% of the robots fail (stop, go dark, fall silent) at random ticks in the first 10,000, "
-            "and range-and-bearing drops 20% of the messages.")
+    c2, t2 = sweep("experiments/packet_loss.toml", "out/results-loss")
+    note = ("First: 10% of the robots fail (stop, go dark, fall silent) at random ticks in the first "
+            "10,000, and range-and-bearing drops 20% of the messages. Second: 5% of the messages "
+            "dropped, no failures, on the swarms of experiments/paper.toml at 100 robots (compare "
+            "with the 100-robot rows of the paper's Table III above).")
     return section([c1, c2], t1 + "\n" + t2, note)
 
 
