@@ -21,7 +21,7 @@ def test_every_listed_kernel_exists_and_its_types_read_back_as_written():
     entries = pb.read_manifest()
     assert entries, "prebuild.txt lists no kernel"
     for kernel, seconds, sig in entries:
-        assert kernel in found, f"{kernel}: no such kernel (rerun python -m runtime.sim.kernels.prebuild)"
+        assert kernel in found, f"{kernel}: no such kernel (rerun python benchmarks/record_prebuild.py)"
         assert seconds >= 0
         assert ", ".join(pb.encode(t) for t in sig) == ", ".join(pb.encode(pb.decode(pb.encode(t))) for t in sig)
 

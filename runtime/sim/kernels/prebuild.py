@@ -12,7 +12,7 @@ main job's first tick with empty caches: ``python benchmarks/results.py main`` (
 
 Which kernels with which argument types: ``prebuild.txt`` beside this module, one line per
 signature with the seconds it took to compile (the weights that balance the cores), written by
-``python -m runtime.sim.kernels.prebuild``, which runs the shipped behaviours for a few ticks
+``benchmarks/record_prebuild.py``, which runs the shipped behaviours for a few ticks
 with an empty cache and records what they compiled. tests/test_prebuild.py checks that it lists
 everything the main job compiles.
 """
@@ -25,7 +25,6 @@ import signal
 import sys
 from pathlib import Path
 
-import numba
 from numba import types as nt
 
 MANIFEST = Path(__file__).with_name("prebuild.txt")
@@ -182,68 +181,3 @@ def prebuild(processes: int | None = None) -> int:
     for p in helpers:
         p.join()
     return len(cold)
-
-
-SCENES = (("behaviors/subgoal.fsm", "open1", 100, 300, {}),
-          ("behaviors/subgoal.fsm", "obstacle2", 100, 300, {"light_model": "paper"}),
-          ("behaviors/subgoal_task_allocation.fsm", "complex1", 100, 300, {"rab_noise": 0.01, "rab_drop": 0.1}),
-          *((f"behaviors/library/{name}.fsm", arena, 20, 100, {}) for name, arena in (
-              ("aggregation", "aggregation"), ("dispersion", "dispersion"), ("flocking", "flocking"),
-              ("foraging", "foraging"), ("perception", "perception"))))
-"""What the list is recorded from: the paper's controllers in an open and two obstacle arenas,
-the library's each in its own arena (behaviour, arena, robots, ticks, world)."""
-
-
-def record(path: Path = MANIFEST) -> int:
-    """Run :data:`SCENES` in this process (its numba cache empty: run it with
-    ``NUMBA_CACHE_DIR`` set to an empty folder) and write every kernel signature they compiled
-    from Python, with its compile seconds (the kernels it calls included: they compile with it),
-    to ``path``."""
-    import datetime
-    import time
-
-    from numba.core import event
-
-    import fsmlang
-    from runtime.sim.arena import load_arena
-    from runtime.sim.simulate import simulate
-    from runtime.sim.world import WorldConfig
-
-    global _done
-    _done = True  # compiled here, one after another, to time each
-    found = dispatchers()
-    names = {id(d.py_func): k for k, d in found.items()}
-    seconds: dict[tuple[str, tuple], float] = {}  # outermost compiles only: a nested kernel
-    starts: list[tuple[float, str | None]] = []     # compiles with the kernel that calls it
-
-    class Timer(event.Listener):
-        def on_start(self, ev):
-            d = ev.data.get("dispatcher")
-            starts.append((time.perf_counter(), names.get(id(getattr(d, "py_func", None)))))
-
-        def on_end(self, ev):
-            started, kernel = starts.pop()
-            if kernel is not None and not any(k is not None for _, k in starts):
-                key = (kernel, tuple(ev.data.get("args")))
-                seconds[key] = seconds.get(key, 0.0) + time.perf_counter() - started
-
-    with event.install_listener("numba:compile", Timer()):
-        for behavior, arena, robots, ticks, world in SCENES:
-            simulate(fsmlang.load(behavior), load_arena(arena), robots, seed=1, max_ticks=ticks,
-                     config=WorldConfig(**world), stop_when_formed=False)
-    lines = []
-    for (kernel, sig), took in sorted(seconds.items(), key=lambda kv: (kv[0][0], str(kv[0][1]))):
-        text = [encode(t) for t in sig]
-        if None not in text:
-            lines.append(f"{kernel}\t{took:.2f}\t{', '.join(text)}")
-    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    path.write_text(f"# kernel\tcompile seconds\targument types; written {stamp} by\n"
-                    f"# NUMBA_CACHE_DIR=$(mktemp -d) python -m runtime.sim.kernels.prebuild (numba {numba.__version__})\n"
-                    + "\n".join(lines) + "\n")
-    return len(lines)
-
-
-if __name__ == "__main__":  # the package's module, not this __main__ copy: its flag is the one read
-    from runtime.sim.kernels import prebuild as module
-
-    print(f"{module.record()} signatures written to {module.MANIFEST}")

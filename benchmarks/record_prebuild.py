@@ -1,0 +1,79 @@
+"""Write runtime/sim/kernels/prebuild.txt: the kernels a fresh machine compiles on every core
+before its first tick (runtime/sim/kernels/prebuild.py), with their compile seconds.
+
+    NUMBA_CACHE_DIR=$(mktemp -d) python benchmarks/record_prebuild.py
+
+Runs the shipped behaviours (SCENES) in this process with an empty numba cache, so that every
+kernel compiles here, one after another, and records what each compiled from Python.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import fsmlang  # noqa: E402  first: it pins numpy's loops before numpy loads
+from runtime.sim.kernels import prebuild  # noqa: E402
+
+SCENES = (("behaviors/subgoal.fsm", "open1", 100, 300, {}),
+          ("behaviors/subgoal.fsm", "obstacle2", 100, 300, {"light_model": "paper"}),
+          ("behaviors/subgoal_task_allocation.fsm", "complex1", 100, 300, {"rab_noise": 0.01, "rab_drop": 0.1}),
+          *((f"behaviors/library/{name}.fsm", arena, 20, 100, {}) for name, arena in (
+              ("aggregation", "aggregation"), ("dispersion", "dispersion"), ("flocking", "flocking"),
+              ("foraging", "foraging"), ("perception", "perception"))))
+"""What the list is recorded from: the paper's controllers in an open and two obstacle arenas,
+the library's each in its own arena (behaviour, arena, robots, ticks, world)."""
+
+
+def record(path: Path = prebuild.MANIFEST) -> int:
+    """Run :data:`SCENES` in this process (its numba cache empty: run it with
+    ``NUMBA_CACHE_DIR`` set to an empty folder) and write every kernel signature they compiled
+    from Python, with its compile seconds (the kernels it calls included: they compile with it),
+    to ``path``."""
+    import datetime
+    import time
+
+    import numba
+    from numba.core import event
+
+    from runtime.sim.arena import load_arena
+    from runtime.sim.simulate import simulate
+    from runtime.sim.world import WorldConfig
+
+    prebuild._done = True  # compiled here, one after another, to time each
+    found = prebuild.dispatchers()
+    names = {id(d.py_func): k for k, d in found.items()}
+    seconds: dict[tuple[str, tuple], float] = {}  # outermost compiles only: a nested kernel
+    starts: list[tuple[float, str | None]] = []     # compiles with the kernel that calls it
+
+    class Timer(event.Listener):
+        def on_start(self, ev):
+            d = ev.data.get("dispatcher")
+            starts.append((time.perf_counter(), names.get(id(getattr(d, "py_func", None)))))
+
+        def on_end(self, ev):
+            started, kernel = starts.pop()
+            if kernel is not None and not any(k is not None for _, k in starts):
+                key = (kernel, tuple(ev.data.get("args")))
+                seconds[key] = seconds.get(key, 0.0) + time.perf_counter() - started
+
+    with event.install_listener("numba:compile", Timer()):
+        for behavior, arena, robots, ticks, world in SCENES:
+            simulate(fsmlang.load(behavior), load_arena(arena), robots, seed=1, max_ticks=ticks,
+                     config=WorldConfig(**world), stop_when_formed=False)
+    lines = []
+    for (kernel, sig), took in sorted(seconds.items(), key=lambda kv: (kv[0][0], str(kv[0][1]))):
+        text = [prebuild.encode(t) for t in sig]
+        if None not in text:
+            lines.append(f"{kernel}\t{took:.2f}\t{', '.join(text)}")
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    path.write_text(f"# kernel\tcompile seconds\targument types; written {stamp} by\n"
+                    f"# NUMBA_CACHE_DIR=$(mktemp -d) python benchmarks/record_prebuild.py (numba {numba.__version__})\n"
+                    + "\n".join(lines) + "\n")
+    return len(lines)
+
+
+if __name__ == "__main__":
+    print(f"{record()} signatures written to {prebuild.MANIFEST}")
