@@ -699,8 +699,9 @@ def sop_failures(rng, d):
 
 
 def sop_params(rng, d):
-    beh = (d.get("behaviors") or ["behaviors/subgoal.fsm"])
-    key = rng.choice(("*", str(beh[0]) if beh else "*", "nope.fsm", ""))
+    beh = d.get("behaviors")  # an earlier operator may have made it anything
+    beh = beh if isinstance(beh, list) and beh else ["behaviors/subgoal.fsm"]
+    key = rng.choice(("*", str(beh[0]), "nope.fsm", ""))
     name = rng.choice(("subgoal_gap", "nope", "", "max_speed", "hold", "x" * 100))
     value = rng.choice(("60cm", "1e308cm", "-1m", "nan", "inf", "", "60", "60kg", "9" * 5000,
                         NAN, INF, -1, 0, True, 1e308, Raw("9" * 5000), "1e-308s", "60 cm"))
@@ -722,7 +723,8 @@ def sop_world(rng, d):
 
 
 def sop_compare(rng, d):
-    beh = [str(b) for b in d.get("behaviors") or []] or ["behaviors/subgoal.fsm"]
+    listed = d.get("behaviors")
+    beh = [str(b) for b in listed] if isinstance(listed, list) and listed else ["behaviors/subgoal.fsm"]
     d["compare"] = rng.choice((
         {"baseline": beh[0], "treatment": beh[0]}, {"baseline": "nope.fsm", "treatment": beh[0]},
         {"baseline": beh[0]}, {}, {"baseline": beh[0], "treatment": beh[-1], "extra": 1},
