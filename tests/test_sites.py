@@ -8,11 +8,15 @@ import pytest
 from fsmlang import printer
 from fsmlang.builder import load
 
-# The keys of today's shipped controllers: a change here changes every run of them.
+# The keys of today's shipped controllers: a change of a key here changes every run of them (a
+# new call site adds its key and leaves the others as they were: 1773815189 and 2036427707 came
+# with the repair's homing nest end and transition w).
 SHIPPED = {
-    "behaviors/subgoal.fsm": [19446899, 1314211161, 1614221584, 1682004792, 1816940303, 2063923489],
+    "behaviors/subgoal.fsm": [19446899, 1314211161, 1614221584, 1682004792, 1773815189, 1816940303,
+                              2036427707, 2063923489],
     "behaviors/subgoal_task_allocation.fsm": [19446899, 163389189, 306437582, 1156647168, 1314211161,
-                                              1614221584, 1682004792, 1816940303, 2063923489],
+                                              1614221584, 1682004792, 1773815189, 1816940303,
+                                              2036427707, 2063923489],
 }
 
 

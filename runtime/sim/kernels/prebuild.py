@@ -151,6 +151,9 @@ def _compile(share, found) -> None:
 
 def _helper(share, found) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the run's to handle, not ours
+    quiet = os.open(os.devnull, os.O_WRONLY)  # the run's progress bar is the run's to draw: the
+    os.dup2(quiet, 1)                          # fork inherited its compile notices
+    os.dup2(quiet, 2)
     _compile(share, found)
 
 
