@@ -25,33 +25,20 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 CHILD = r"""
-import json, sys, time
-from numba.core import event
-
-compiled, stack = {}, []
-
-
-class Timer(event.Listener):
-    def on_start(self, ev):
-        fn = getattr(ev.data.get("dispatcher"), "py_func", None)
-        stack.append((f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__name__', '?')}",
-                      time.perf_counter()))
-
-    def on_end(self, ev):
-        name, t0 = stack.pop()
-        if not stack:
-            compiled[name] = compiled.get(name, 0.0) + time.perf_counter() - t0
-
-
-event.register("numba:compile", Timer())
+import json, sys
+import fsmlang
 import runtime
 from runtime.sim.arena import load_arena
-import fsmlang
+from runtime.sim.kernels.threads import compile_seconds
 from runtime.sim.kernels import prebuild
 
 behavior, robots, ticks = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 prebuild._done = sys.argv[4] == "one"  # done already: each kernel compiles on its first call
-runtime.simulate(fsmlang.load(behavior), load_arena("open1"), robots=robots, seed=1, max_ticks=ticks)
+with compile_seconds() as timed:
+    runtime.simulate(fsmlang.load(behavior), load_arena("open1"), robots=robots, seed=1, max_ticks=ticks)
+compiled = {}
+for (name, _), seconds in timed.items():
+    compiled[name] = compiled.get(name, 0.0) + seconds
 print(json.dumps(compiled))
 """
 

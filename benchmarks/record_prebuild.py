@@ -33,36 +33,21 @@ def record(path: Path = prebuild.MANIFEST) -> int:
     from Python, with its compile seconds (the kernels it calls included: they compile with it),
     to ``path``."""
     import datetime
-    import time
 
     import numba
-    from numba.core import event
 
     from runtime.sim.arena import load_arena
+    from runtime.sim.kernels.threads import compile_seconds
     from runtime.sim.simulate import simulate
     from runtime.sim.world import WorldConfig
 
     prebuild._done = True  # compiled here, one after another, to time each
-    found = prebuild.dispatchers()
-    names = {id(d.py_func): k for k, d in found.items()}
-    seconds: dict[tuple[str, tuple], float] = {}  # outermost compiles only: a nested kernel
-    starts: list[tuple[float, str | None]] = []     # compiles with the kernel that calls it
-
-    class Timer(event.Listener):
-        def on_start(self, ev):
-            d = ev.data.get("dispatcher")
-            starts.append((time.perf_counter(), names.get(id(getattr(d, "py_func", None)))))
-
-        def on_end(self, ev):
-            started, kernel = starts.pop()
-            if kernel is not None and not any(k is not None for _, k in starts):
-                key = (kernel, tuple(ev.data.get("args")))
-                seconds[key] = seconds.get(key, 0.0) + time.perf_counter() - started
-
-    with event.install_listener("numba:compile", Timer()):
+    names = {f"{d.py_func.__module__}.{d.py_func.__name__}": k for k, d in prebuild.dispatchers().items()}
+    with compile_seconds() as timed:
         for behavior, arena, robots, ticks, world in SCENES:
             simulate(fsmlang.load(behavior), load_arena(arena), robots, seed=1, max_ticks=ticks,
                      config=WorldConfig(**world), stop_when_formed=False)
+    seconds = {(names[name], sig): took for (name, sig), took in timed.items() if name in names}
     lines = []
     for (kernel, sig), took in sorted(seconds.items(), key=lambda kv: (kv[0][0], str(kv[0][1]))):
         text = [prebuild.encode(t) for t in sig]

@@ -71,3 +71,35 @@ def compile_notices(notify):
 
     with event.install_listener("numba:compile", Notices()):
         yield
+
+
+@contextlib.contextmanager
+def compile_seconds():
+    """While inside, the seconds numba spends compiling each of the simulator's kernels called
+    from Python (outermost compilations only: the kernels one calls compile with it, and count in
+    it), by ``(module.name, argument types)``: the figures of benchmarks/cold_start.py and of
+    the prebuild list (benchmarks/record_prebuild.py)."""
+    import time
+
+    from numba.core import event
+
+    seconds: dict[tuple[str, tuple], float] = {}
+    starts: list[tuple[float, str | None]] = []
+
+    def kernel(ev) -> str | None:
+        fn = getattr(ev.data.get("dispatcher"), "py_func", None)
+        module = getattr(fn, "__module__", "") or ""
+        return f"{module}.{fn.__name__}" if module.startswith("runtime.") else None
+
+    class Timer(event.Listener):
+        def on_start(self, ev):
+            starts.append((time.perf_counter(), kernel(ev)))
+
+        def on_end(self, ev):
+            started, name = starts.pop()
+            if name is not None and not any(k is not None for _, k in starts):
+                key = (name, tuple(ev.data.get("args")))
+                seconds[key] = seconds.get(key, 0.0) + time.perf_counter() - started
+
+    with event.install_listener("numba:compile", Timer()):
+        yield seconds
