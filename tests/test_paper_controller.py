@@ -285,6 +285,29 @@ def test_a_robot_resting_near_the_nest_end_of_a_broken_path_is_recruited_to_clos
     assert c.run.transition_counts[c.labels["w"]] == 2
 
 
+def test_an_optimising_robot_keeps_no_safe_point_where_a_link_is_at_the_edge_of_sight():
+    # A formed path of six robots from the goal to 80 cm short of the nest beacon; robot 1's link
+    # to robot 0 is 97 cm, inside the camera's range but not link_margin (5 cm) inside it.
+    offsets = [0.7, 1.67, 2.3, 2.95, 3.6, 4.2]
+    c = Chain([GOAL - [d, 0.0] for d in offsets], chain=6, state="Optimisation2")
+    v = c.run.vars
+    v["safe_at"][:] = -10.0  # every robot is due to store its point
+    stored = 0
+    for _ in range(100):
+        before, pos = v["safe_at"].copy(), c.world.position.copy()  # what this tick's percepts saw
+        c.step()
+        for k in np.flatnonzero(v["safe_at"] != before):
+            stored += 1
+            here = np.array([v["safe_x"][k], v["safe_y"][k]])
+            assert np.allclose(here, pos[k])  # where it stands
+            anchor = GOAL if k == 0 else pos[k - 1]
+            links = [np.hypot(*(here - anchor))] + ([np.hypot(*(here - pos[k + 1]))] if k < 5 else [])
+            assert max(links) <= 0.95, (k, links)
+    assert c.states() == ["Optimisation2"] * 6
+    assert v["safe_at"][1] > 0  # robot 1 stored one once it had moved in (midway)
+    assert stored > 6
+
+
 @pytest.mark.slow
 def test_a_formed_path_goes_on_straightening_between_its_fixed_ends():
     # Six path robots 70 cm apart on the line y = 2 from the goal to 80 cm short of the nest
