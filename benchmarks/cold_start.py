@@ -33,7 +33,7 @@ from runtime.sim.kernels.threads import compile_seconds
 from runtime.sim.kernels import prebuild
 
 behavior, robots, ticks = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
-prebuild._done = sys.argv[4] == "one"  # done already: each kernel compiles on its first call
+prebuild.enabled = sys.argv[4] != "one"  # off: each kernel compiles on its first call
 with compile_seconds() as timed:
     runtime.simulate(fsmlang.load(behavior), load_arena("open1"), robots=robots, seed=1, max_ticks=ticks)
 compiled = {}

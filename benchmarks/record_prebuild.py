@@ -41,7 +41,7 @@ def record(path: Path = prebuild.MANIFEST) -> int:
     from runtime.sim.simulate import simulate
     from runtime.sim.world import WorldConfig
 
-    prebuild._done = True  # compiled here, one after another, to time each
+    prebuild.enabled = False  # compiled here, one after another, to time each
     names = {f"{d.py_func.__module__}.{d.py_func.__name__}": k for k, d in prebuild.dispatchers().items()}
     with compile_seconds() as timed:
         for behavior, arena, robots, ticks, world in SCENES:

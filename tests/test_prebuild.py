@@ -49,6 +49,50 @@ def test_shares_balance_the_compile_seconds_and_keep_a_kernel_together():
     assert [len(p) for p in pb.shares(entries[:1], 4)] == [1]  # no empty shares
 
 
+def test_a_skipped_kernel_waits_for_a_later_call_and_nothing_compiles_twice(monkeypatch):
+    entries = [("m:a", 1.0, ()), ("m:occlude_pairs_serial", 2.0, ()), ("m:b", 1.0, ())]
+    compiled = []
+    monkeypatch.setattr(pb, "read_manifest", lambda: entries)
+    monkeypatch.setattr(pb, "dispatchers", lambda: {k: object() for k, _, _ in entries})
+    monkeypatch.setattr(pb, "_cached", lambda dispatcher, sig: False)
+    monkeypatch.setattr(pb, "_compile", lambda share, found: compiled.extend(k for k, _, _ in share))
+    monkeypatch.setattr(pb, "_considered", set())
+    assert pb.prebuild(processes=1, skip=("occlude_pairs",)) == 2
+    assert sorted(compiled) == ["m:a", "m:b"]
+    assert pb.prebuild(processes=1) == 1  # the run that needs it
+    assert compiled[2:] == ["m:occlude_pairs_serial"]
+    assert pb.prebuild(processes=1) == 0
+    monkeypatch.setattr(pb, "enabled", False)
+    monkeypatch.setattr(pb, "_considered", set())
+    assert pb.prebuild(processes=1) == 0 and len(compiled) == 3
+
+
+def test_sensing_in_an_arena_without_obstacles_calls_no_line_of_sight_kernel(monkeypatch):
+    import fsmlang
+    from runtime.sim import kernels
+    from runtime.sim.arena import load_arena
+    from runtime.sim.sensors import kernels_unused
+    from runtime.sim.simulate import simulate
+    from runtime.sim.world import WorldConfig
+
+    open1, obstacle1 = load_arena("open1"), load_arena("obstacle1")
+    unused = kernels_unused(open1, WorldConfig())
+    assert unused and kernels_unused(obstacle1, WorldConfig()) == ()
+    assert kernels_unused(obstacle1, WorldConfig(line_of_sight=False)) == unused
+    listed = [k for k, _, _ in pb.read_manifest()]
+    for name in unused:  # names the list knows, so that the skip skips something
+        assert any(pb._named(k, (name,)) for k in listed), name
+
+    def called(*args):
+        raise AssertionError("a line-of-sight kernel was called")
+
+    for name in unused:
+        monkeypatch.setattr(kernels, name, called)
+    simulate(fsmlang.load(ROOT / "behaviors" / "subgoal.fsm"), open1, 30, seed=1, max_ticks=20)
+    with pytest.raises(AssertionError, match="line-of-sight"):
+        simulate(fsmlang.load(ROOT / "behaviors" / "subgoal.fsm"), obstacle1, 30, seed=1, max_ticks=20)
+
+
 PROBE = """
 import sys
 from numba.core import event
@@ -65,7 +109,7 @@ import fsmlang
 from runtime.sim.arena import load_arena
 from runtime.sim.kernels import prebuild
 from runtime.sim.simulate import simulate
-prebuild._done = True  # the run's own call: off, to see what the first tick compiles itself
+prebuild.enabled = False  # the run's own call: off, to see what the first tick compiles itself
 simulate(fsmlang.load("behaviors/subgoal.fsm"), load_arena("open1"), 100, seed=1, max_ticks=2)
 print(",".join(sorted(set(compiled))))
 """

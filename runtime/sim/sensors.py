@@ -276,6 +276,15 @@ def edge_grid(arena, cell: float = 0.5) -> EdgeGrid:
     return grid
 
 
+def kernels_unused(arena, config) -> tuple[str, ...]:
+    """The kernels sensing never calls in this arena with this configuration: line of sight's,
+    without obstacles (the outer walls hide nothing) or with it off. A fresh machine's first run
+    does not wait for them to compile (runtime.sim.kernels.prebuild)."""
+    if config.line_of_sight and len(arena.obstacle_edges()):
+        return ()
+    return ("occlude_pairs", "segments_clear")
+
+
 def nest_beacon(arena) -> tuple[float, float] | None:
     """Where the camera sees the nest: the nest polygon's centroid (None: no nest)."""
     if getattr(arena, "nest", None) is None:

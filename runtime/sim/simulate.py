@@ -23,7 +23,7 @@ from runtime.sim.interpreter import Program
 from runtime.sim.kernels.prebuild import prebuild
 from runtime.sim.metrics import Metrics
 from runtime.sim.observer import Observer
-from runtime.sim.sensors import nest_beacon
+from runtime.sim.sensors import kernels_unused, nest_beacon
 from runtime.sim.trace import Trace, TraceWriter
 from runtime.sim.world import World, WorldConfig
 
@@ -105,10 +105,11 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
     tick whether the run ends there; ``record``, per-robot arrays for the trace (name ->
     ``fn(view)``); see :mod:`runtime.sim.observer`."""
     started = wallclock.perf_counter()
-    prebuild()  # a fresh machine: the kernels compile on every core before the first tick
     program = Program(graph, params)
     program.check_arena(arena)  # the item kinds it names
     config = replace(config or WorldConfig(), rab_bytes=program.message_size)  # the layout's bytes
+    # a fresh machine: the kernels compile on every core before the first tick
+    prebuild(skip=kernels_unused(arena, config))
     world = World(arena, robots, seed=seed, config=config)
     ctx = primitives.Context(percepts=None, tick=0, seed=seed, n=robots, config=config,
                              go_straight_angle=program.steering["go_straight_angle"],

@@ -33,7 +33,11 @@ MODULES = ("runtime.sim.kernels.geometry", "runtime.sim.kernels.light", "runtime
            "runtime.sim.kernels.segments", "runtime.sim.rng", "runtime.sim.steering")
 """The modules whose ``numba.njit`` kernels are listed (imported by the runtime anyway)."""
 
-_done = False
+enabled = True
+"""False: no prebuild, every kernel compiles on its first call (the list's recorder, and
+``benchmarks/cold_start.py --one-process``, which time each kernel so)."""
+
+_considered: set[int] = set()  # the list's lines this process compiled or found in the cache
 
 
 def dispatchers() -> dict[str, object]:
@@ -157,20 +161,30 @@ def _helper(share, found) -> None:
     _compile(share, found)
 
 
-def prebuild(processes: int | None = None) -> int:
+def _named(kernel: str, names) -> bool:
+    """Whether a listed kernel (``module:name``, a threaded kernel's serial build ``name_serial``)
+    is one of ``names`` (plain names: ``occlude_pairs``)."""
+    name = kernel.rpartition(":")[2]
+    return name in names or name.removesuffix("_serial") in names
+
+
+def prebuild(processes: int | None = None, skip=()) -> int:
     """Compile the listed kernels missing from numba's cache over ``processes`` processes (this
-    one included; default: the CPUs this process may use), once per process; returns how many
-    signatures were missing. Helpers only where ``fork`` is safe (Linux) and this process may
-    have children (not a daemon); elsewhere this process compiles them, as its first calls
-    would."""
-    global _done
-    if _done:
+    one included; default: the CPUs this process may use), but not those named in ``skip``
+    (kernels the run will not call: see ``runtime.sim.sensors.kernels_unused``); returns how
+    many signatures were missing. A process looks at each listed signature once: a later call
+    compiles only those an earlier one skipped. Helpers only where ``fork`` is safe (Linux) and
+    this process may have children (not a daemon); elsewhere this process compiles them, as its
+    first calls would."""
+    if not enabled or os.environ.get("NUMBA_DISABLE_JIT") == "1":
         return 0
-    _done = True
-    if os.environ.get("NUMBA_DISABLE_JIT") == "1":
+    entries = read_manifest()
+    todo = [i for i, e in enumerate(entries) if i not in _considered and not _named(e[0], skip)]
+    if not todo:
         return 0
+    _considered.update(todo)
     found = dispatchers()
-    cold = [e for e in read_manifest() if e[0] in found and not _cached(found[e[0]], e[2])]
+    cold = [entries[i] for i in todo if entries[i][0] in found and not _cached(found[entries[i][0]], entries[i][2])]
     if not cold:
         return 0
     forks = sys.platform.startswith("linux") and not multiprocessing.current_process().daemon
