@@ -42,6 +42,7 @@ def record(path: Path = prebuild.MANIFEST) -> int:
     from runtime.sim.world import WorldConfig
 
     prebuild.enabled = False  # compiled here, one after another, to time each
+    _start_numba()
     names = {f"{d.py_func.__module__}.{d.py_func.__name__}": k for k, d in prebuild.dispatchers().items()}
     with compile_seconds() as timed:
         for behavior, arena, robots, ticks, world in SCENES:
@@ -58,6 +59,26 @@ def record(path: Path = prebuild.MANIFEST) -> int:
                     f"# NUMBA_CACHE_DIR=$(mktemp -d) python benchmarks/record_prebuild.py (numba {numba.__version__})\n"
                     + "\n".join(lines) + "\n")
     return len(lines)
+
+
+def _start_numba() -> None:
+    """Compile a throwaway kernel first: numba's own start-up in a process (its compiler, LLVM,
+    the array support: seconds) would otherwise be billed to whichever kernel compiles first,
+    and the weights that balance the cores' shares would be off by that much (every share pays
+    it once, whatever its kernels)."""
+    import numba
+    import numpy as np
+
+    @numba.njit
+    def warm(a, n):
+        out = np.zeros((n, 2), dtype=np.float64)
+        keep = np.empty(n, dtype=np.bool_)
+        for i in range(n):
+            out[i, 0] = min(a[i, 0], 1.0)
+            keep[i] = a[i, 1] > 0.0
+        return out[:n], keep
+
+    warm(np.zeros((2, 2)), 2)
 
 
 if __name__ == "__main__":
