@@ -5,6 +5,7 @@ markers. Other sections are left as they are.
     python benchmarks/results.py                  # the quick sections: main, arenas, check, bench
     python benchmarks/results.py main bench       # only these
     python benchmarks/results.py table3 faults    # the sweeps: 240, 80 and 80 trials, long
+    python benchmarks/results.py success100       # 160 trials at 100 robots, long
     python benchmarks/results.py table3 --stored  # what a sweep's folder holds, no new trial
     python benchmarks/results.py library          # the library's controllers, and their pictures
 
@@ -15,7 +16,6 @@ from the repository root with the Python running this script (its `fsmlang` scri
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import platform
@@ -36,7 +36,7 @@ HEADER = """# Measured results
 
 Every figure on this page was written by `python benchmarks/results.py SECTION...`, which runs
 the commands shown in each section and rewrites that section only (with no SECTION: main,
-arenas, check and bench, a few minutes; `table3` and `faults` are long sweeps). Do not edit
+arenas, check and bench, a few minutes; `table3`, `success100` and `faults` are long sweeps). Do not edit
 between the markers; rerun the section instead. Figures from different machines, or from one
 machine at different times, are not comparable (see [performance.md](performance.md)).
 """
@@ -46,6 +46,7 @@ TITLES = {
     "check": "`fsmlang check` on a large controller",
     "bench": "Simulator throughput",
     "table3": "The paper's Table III",
+    "success100": "Success at 100 robots: 10 trials per arena",
     "faults": "Fault tolerance",
     "library": "The library of controllers",
 }
@@ -61,16 +62,20 @@ def fsmlang() -> str:
     return str(script) if script.exists() else "fsmlang"
 
 
-def run(argv: list[str], env: dict | None = None) -> tuple[str, float]:
-    """Run a command from the repository root; its stdout and its wall time in seconds."""
+def run(argv: list[str], env: dict | None = None, stderr: bool = False) -> tuple[str, float]:
+    """Run a command from the repository root; its stdout (and its stderr after it, with
+    ``stderr``: shown here too) and its wall time in seconds."""
     shown = " ".join(["fsmlang" if a == fsmlang() else a for a in argv])
     print(f"$ {shown}", file=sys.stderr, flush=True)
     start = time.perf_counter()
-    done = subprocess.run(argv, cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
+    done = subprocess.run(argv, cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True,
+                          stderr=subprocess.PIPE if stderr else None)
     wall = time.perf_counter() - start
+    if stderr:
+        print(done.stderr, end="", file=sys.stderr)
     if done.returncode not in (0, 1):  # 1: a sweep or simulation that found something
         sys.exit(f"`{shown}` failed with exit status {done.returncode}")
-    return done.stdout, wall
+    return done.stdout + (done.stderr if stderr else ""), wall
 
 
 def machine() -> str:
@@ -220,9 +225,9 @@ def sweep(spec: str, out_dir: str, extra: list[str] | None = None) -> tuple[str,
     extra = (extra or []) + (["--limit", "0"] if STORED else [])
     argv = [fsmlang(), "experiment", spec, *extra, "--out", out_dir, "--workers", "2", "--quiet",
             "--resume"]
-    before = _stored_trials(out_dir)
-    _, wall = run(argv)
-    ran = _stored_trials(out_dir) - before
+    out, wall = run(argv, stderr=True)
+    # the trials this command ran (not those it found stored: --resume, --stored)
+    ran = int(m.group(1)) if (m := re.search(r"^(\d+) trials run", out, re.M)) else 0
     text = (ROOT / out_dir / "table.md").read_text()
     text = re.sub(r"^(#+) ", lambda m: "#" * (len(m.group(1)) + 2) + " ", text, flags=re.M)
     if ran:  # the sweep's speed (issue 21): only when this command ran trials
@@ -231,19 +236,18 @@ def sweep(spec: str, out_dir: str, extra: list[str] | None = None) -> tuple[str,
     return " ".join(["fsmlang", *argv[1:]]), text
 
 
-def _stored_trials(out_dir: str) -> int:
-    """The trials a sweep's folder holds (the rows of its trials.csv; 0 before its first run)."""
-    path = ROOT / out_dir / "trials.csv"
-    if not path.exists():
-        return 0
-    with path.open(newline="") as f:
-        return max(0, sum(1 for _ in csv.reader(f)) - 1)
-
-
 def table3() -> str:
     command, text = sweep("experiments/paper.toml", "out/results-paper")
     note = ("Definitions: [experiments.md](experiments.md#table-iii). `--resume` continues a "
             "stopped sweep; trials already stored for the same controllers are not rerun.")
+    return section([command], text, note)
+
+
+def success100() -> str:
+    command, text = sweep("experiments/paper.toml", "out/results-paper100", ["--robots", "100", "--trials", "10"])
+    note = ("Issue 20's success targets: both controllers, the eight arenas, 100 robots, 10 trials "
+            "per arena (the paper's spec at its largest swarm, with twice its trials). Definitions: "
+            "[experiments.md](experiments.md#table-iii).")
     return section([command], text, note)
 
 
@@ -307,7 +311,7 @@ def _figure(v) -> str:
 
 
 SECTIONS = {"main": main_job, "arenas": arenas, "check": check, "bench": bench,
-            "table3": table3, "faults": faults, "library": library}
+            "table3": table3, "success100": success100, "faults": faults, "library": library}
 
 
 def _m(v) -> str | None:
