@@ -17,14 +17,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import fsmlang  # noqa: E402  first: it pins numpy's loops before numpy loads
 from runtime.sim.kernels import prebuild  # noqa: E402
 
-SCENES = (("behaviors/subgoal.fsm", "open1", 100, 300, {}),
+SCENES = (("behaviors/subgoal.fsm", "open1", 100, 3200, {}),  # the main job, long enough for a
+          # seeking robot to meet its first obstacle (a wall), where `light_lean` is first called
           ("behaviors/subgoal.fsm", "obstacle2", 100, 300, {"light_model": "paper"}),
           ("behaviors/subgoal_task_allocation.fsm", "complex1", 100, 300, {"rab_noise": 0.01, "rab_drop": 0.1}),
           *((f"behaviors/library/{name}.fsm", arena, 20, 100, {}) for name, arena in (
               ("aggregation", "aggregation"), ("dispersion", "dispersion"), ("flocking", "flocking"),
               ("foraging", "foraging"), ("perception", "perception"))))
 """What the list is recorded from: the paper's controllers in an open and two obstacle arenas,
-the library's each in its own arena (behaviour, arena, robots, ticks, world)."""
+the library's each in its own arena (behaviour, arena, robots, ticks, world). A kernel that
+none of them calls compiles on its first call, mid-run (the progress bar says so)."""
 
 
 def record(path: Path = prebuild.MANIFEST) -> int:

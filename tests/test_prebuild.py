@@ -38,15 +38,61 @@ def test_types_are_written_as_numba_reads_them():
         pb.decode("object")
 
 
-def test_shares_balance_the_compile_seconds_and_keep_a_kernel_together():
+def test_the_work_is_grouped_by_kernel_the_longest_first():
     entries = [("a", 4.0, ()), ("b", 3.0, ()), ("c", 2.0, ()), ("c", 1.5, ()), ("d", 1.0, ()), ("e", 0.5, ())]
-    parts = pb.shares(entries, 2)
-    assert sorted(e for part in parts for e in part) == sorted(entries)
-    # longest first, each to the share with least: a 4, c 3.5 (both its signatures), b 3 to c's
-    # share, d 1 and e 0.5 to a's
-    assert [sorted({e[0] for e in part}) for part in parts] == [["a", "d", "e"], ["b", "c"]]
-    assert [sum(e[1] for e in part) for part in parts] == [5.5, 6.5]
-    assert [len(p) for p in pb.shares(entries[:1], 4)] == [1]  # no empty shares
+    groups = pb.by_weight(entries)
+    assert sorted(e for g in groups for e in g) == sorted(entries)
+    assert [[e[0] for e in g] for g in groups] == [["a"], ["c", "c"], ["b"], ["d"], ["e"]]
+
+
+def _fake_list(monkeypatch, entries, log: Path, seconds: float = 0.0):
+    """prebuild over ``entries`` whose "compiling" writes ``pid kernel time`` lines to ``log``
+    (from whichever process takes the kernel)."""
+    import time
+
+    def compile_(group, found):
+        for kernel, _, _ in group:
+            time.sleep(seconds)
+            with log.open("a") as f:
+                f.write(f"{os.getpid()} {kernel} {time.monotonic()}\n")
+
+    monkeypatch.setattr(pb, "read_manifest", lambda: entries)
+    monkeypatch.setattr(pb, "dispatchers", lambda: {k: object() for k, _, _ in entries})
+    monkeypatch.setattr(pb, "_cached", lambda dispatcher, sig: False)
+    monkeypatch.setattr(pb, "_compile", compile_)
+    monkeypatch.setattr(pb, "_considered", set())
+    monkeypatch.setattr(pb, "_begun", None)
+    monkeypatch.setattr(pb, "_listed", None)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="helpers are forked on Linux only")
+def test_the_processes_share_the_kernels_each_compiled_once(monkeypatch, tmp_path):
+    entries = [(f"m:k{i}", float(10 - i), ()) for i in range(8)]
+    log = tmp_path / "log"
+    _fake_list(monkeypatch, entries, log, seconds=0.05)
+    assert pb.prebuild(processes=2) == 8
+    lines = [line.split() for line in log.read_text().splitlines()]
+    assert sorted(k for _, k, _ in lines) == sorted(k for k, _, _ in entries)  # each once
+    assert len({pid for pid, _, _ in lines}) == 2  # this process and one helper
+    assert pb._begun is None and pb.prebuild(processes=2) == 0  # all looked at: nothing more
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="helpers are forked on Linux only")
+def test_begun_helpers_compile_while_this_process_works_and_prebuild_waits_for_them(monkeypatch, tmp_path):
+    import time
+
+    entries = [("m:a", 2.0, ()), ("m:b", 1.0, ()), ("m:occlude_pairs_serial", 1.0, ())]
+    log = tmp_path / "log"
+    _fake_list(monkeypatch, entries, log)
+    pb.begin(processes=2, skip=("occlude_pairs",))
+    time.sleep(1.0)  # this process's own work: reading the behaviour, say
+    called = time.monotonic()
+    assert pb.prebuild(processes=2) == 3  # the begun two, then the one it skipped
+    lines = [line.split() for line in log.read_text().splitlines()]
+    helper = [(k, float(t)) for pid, k, t in lines if int(pid) != os.getpid()]
+    assert helper and all(t < called for _, t in helper)  # done before prebuild was called
+    assert sorted(k for _, k, _ in lines) == ["m:a", "m:b", "m:occlude_pairs_serial"]
+    assert pb._begun is None
 
 
 def test_a_skipped_kernel_waits_for_a_later_call_and_nothing_compiles_twice(monkeypatch):
@@ -57,6 +103,8 @@ def test_a_skipped_kernel_waits_for_a_later_call_and_nothing_compiles_twice(monk
     monkeypatch.setattr(pb, "_cached", lambda dispatcher, sig: False)
     monkeypatch.setattr(pb, "_compile", lambda share, found: compiled.extend(k for k, _, _ in share))
     monkeypatch.setattr(pb, "_considered", set())
+    monkeypatch.setattr(pb, "_begun", None)
+    monkeypatch.setattr(pb, "_listed", None)
     assert pb.prebuild(processes=1, skip=("occlude_pairs",)) == 2
     assert sorted(compiled) == ["m:a", "m:b"]
     assert pb.prebuild(processes=1) == 1  # the run that needs it

@@ -69,7 +69,10 @@ def simulate(args) -> int:
     import runtime
     from fsmlang.overrides import parse_sets
     from runtime.sim.arena import DEFAULT_ARENA, ArenaError, load_arena
+    from runtime.sim.kernels.prebuild import begin
     from runtime.sim.kernels.threads import compile_notices
+    from runtime.sim.sensors import kernels_unused
+    from runtime.sim.world import WorldConfig
 
     if args.replay:
         from runtime.cli.replay import check_replay_target
@@ -83,8 +86,11 @@ def simulate(args) -> int:
         metrics = as_specs(args.metric or [])
     except MetricError as err:
         raise UsageError(str(err)) from None
-    graph = fsmlang.load(args.behavior)
     arena = load_arena(args.arena or DEFAULT_ARENA)
+    # a fresh machine: the kernels this run will call start compiling on the other cores now,
+    # while this process reads the behaviour and builds its program
+    begin(skip=kernels_unused(arena, WorldConfig()))
+    graph = fsmlang.load(args.behavior)
     params = parse_sets(graph, args.set)
     if args.fail_until and args.fail_until <= args.fail_from:
         raise UsageError(f"--fail-until {args.fail_until} is not after --fail-from {args.fail_from}")

@@ -97,7 +97,11 @@ def run_sweep(plan: Plan, *, workers: int | None = None, executor: str | None = 
 
 
 def _execute(conn, plan, pending, skipped, workers, executor, progress, log, trial_fn):
+    from concurrent.futures import ProcessPoolExecutor
+
     from tqdm import tqdm
+
+    from runtime.sim.kernels.prebuild import begin, prebuild
 
     failed: list[tuple[TrialSpec, str]] = []
     ran = formed = 0
@@ -105,6 +109,11 @@ def _execute(conn, plan, pending, skipped, workers, executor, progress, log, tri
         sweep_id = _record(conn, plan, desc)
         log(f"{len(pending)} trials to run ({skipped} already stored) on {desc}; "
             f"results in {plan.out / DB_NAME}")
+        if isinstance(ex, ProcessPoolExecutor) and begin():
+            # a fresh machine: the kernels compile once, over every core, before the workers
+            # start (each would compile all of them itself, writing the same cache at once)
+            log("compiling the simulator's kernels first (a fresh machine's first run only)")
+            prebuild()
         bar = tqdm(total=len(plan.trials), initial=skipped, unit="trial", file=sys.stderr,
                    dynamic_ncols=True, disable=not progress, smoothing=0.1, desc="trials")
         queue = list(reversed(pending))

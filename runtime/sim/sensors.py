@@ -276,13 +276,18 @@ def edge_grid(arena, cell: float = 0.5) -> EdgeGrid:
     return grid
 
 
+def occludes(arena, config) -> bool:
+    """Whether obstacles can hide robots and landmarks from each other here: line of sight on,
+    and the arena has obstacles (its outer walls hide nothing inside it). Sensing tests line of
+    sight only then; :func:`kernels_unused` leaves its kernels out otherwise."""
+    return bool(config.line_of_sight and len(arena.obstacle_edges()))
+
+
 def kernels_unused(arena, config) -> tuple[str, ...]:
     """The kernels sensing never calls in this arena with this configuration: line of sight's,
-    without obstacles (the outer walls hide nothing) or with it off. A fresh machine's first run
-    does not wait for them to compile (runtime.sim.kernels.prebuild)."""
-    if config.line_of_sight and len(arena.obstacle_edges()):
-        return ()
-    return ("occlude_pairs", "segments_clear")
+    where nothing :func:`occludes`. A fresh machine's first run does not wait for them to
+    compile (runtime.sim.kernels.prebuild)."""
+    return () if occludes(arena, config) else ("occlude_pairs", "segments_clear")
 
 
 def nest_beacon(arena) -> tuple[float, float] | None:
@@ -312,6 +317,7 @@ class Sensing:
         self.config = config
         self.seed = int(seed)
         self.grid = edge_grid(arena, config.edge_cell)
+        self.occludes = occludes(arena, config)
         marks = [(xy, colour) for xy, colour in ((arena.goal, palette.GOAL),
                                                   (nest_beacon(arena), palette.NEST))
                  if xy is not None]
@@ -358,7 +364,7 @@ class Sensing:
         timings["pairs"] = timings.get("pairs", 0.0) + t1 - t0
 
         # -- line of sight through the obstacle-edge grid ---------------------------------
-        if cfg.line_of_sight and self.grid.has_occluders:
+        if self.occludes:
             kernels.occlude_pairs(pos, pairs, d, flags, *self.grid.args)
             for g in range(len(self.landmarks)):
                 idx = np.flatnonzero(lm_seen[:, g])

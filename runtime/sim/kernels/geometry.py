@@ -28,7 +28,6 @@ class EdgeGrid:
         edges = np.array(edges, dtype=np.float64, order="C").reshape(-1, 4)
         self.edges = edges
         self.wall = np.array(wall, dtype=np.bool_, order="C")
-        self.has_occluders = bool(np.any(~self.wall))
         x0, y0, x1, y1 = bounds
         margin = cell
         self.x0, self.y0 = float(x0 - margin), float(y0 - margin)

@@ -4,8 +4,11 @@ numba compiles a kernel on its first call, one after another, in the process tha
 first tick on a machine whose cache is empty waits for all of them (tens of seconds on one
 core). :func:`prebuild` compiles the kernels that are not in numba's on-disk cache yet before
 the first tick, spread over the machine's cores: helper processes (forked, so they start
-without importing anything) compile their share with ``cache=True`` and exit; the run then
-loads their machine code from the cache as it would in any later process. Nothing depends on
+without importing anything) and this one take the kernels one at a time, the longest first,
+compile them with ``cache=True``, and the helpers exit; the run then loads their machine code
+from the cache as it would in any later process. :func:`begin` starts the helpers earlier, as
+soon as the command knows what it will run (``fsmlang simulate``: before it reads the
+behaviour), so that they compile while this process does its own work. Nothing depends on
 it: a kernel missing from the list, or a platform without ``fork``, compiles on its first call
 as before, and the bits are the same either way (the same compiler, the same code). The time to the
 main job's first tick with empty caches: ``python benchmarks/results.py main`` (docs/results.md).
@@ -23,6 +26,7 @@ import multiprocessing
 import os
 import signal
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from numba import types as nt
@@ -38,6 +42,7 @@ enabled = True
 ``benchmarks/cold_start.py --one-process``, which time each kernel so)."""
 
 _considered: set[int] = set()  # the list's lines this process compiled or found in the cache
+_listed: list | None = None  # the list as read_manifest read it, once per process
 
 
 def dispatchers() -> dict[str, object]:
@@ -128,37 +133,58 @@ def _cached(dispatcher, sig) -> bool:
         return True
 
 
-def shares(cold: list[tuple[str, float, tuple]], k: int) -> list[list[tuple[str, float, tuple]]]:
-    """``cold`` in ``k`` shares of about equal compile time (the longest first, each to the
-    share with least so far); one kernel's signatures stay in one share, so no two processes
-    write the same kernel's cache index."""
+def by_weight(cold: list[tuple[str, float, tuple]]) -> list[list[tuple[str, float, tuple]]]:
+    """``cold`` grouped by kernel, the longest to compile first: the work the processes take
+    one group at a time (a kernel's signatures stay together, so no two processes write the
+    same kernel's cache index; the longest first, so the last groups taken are short)."""
     by_kernel: dict[str, list] = {}
     for entry in cold:
         by_kernel.setdefault(entry[0], []).append(entry)
-    groups = sorted(by_kernel.values(), key=lambda g: -sum(e[1] for e in g))
-    out: list[list] = [[] for _ in range(k)]
-    load = [0.0] * k
-    for g in groups:
-        i = load.index(min(load))
-        out[i].extend(g)
-        load[i] += sum(e[1] for e in g)
-    return [s for s in out if s]
+    return sorted(by_kernel.values(), key=lambda g: -sum(e[1] for e in g))
 
 
-def _compile(share, found) -> None:
-    for kernel, _, sig in share:
+def _compile(group, found) -> None:
+    for kernel, _, sig in group:
         try:
             found[kernel].compile(sig)
         except Exception:  # a signature no call uses any more: a real call compiles its own types
             pass          # and reports its own errors, as without this list
 
 
-def _helper(share, found) -> None:
+def _take(batch) -> None:
+    """Compile the batch's groups one after another, each taken by the next free process (the
+    shared counter), until none is left: the processes balance themselves, whatever each
+    group's compile time is on this machine."""
+    while True:
+        with batch.next.get_lock():
+            i = batch.next.value
+            batch.next.value += 1
+        if i >= len(batch.groups):
+            return
+        _compile(batch.groups[i], batch.found)
+
+
+def _helper(batch) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the run's to handle, not ours
     quiet = os.open(os.devnull, os.O_WRONLY)  # the run's progress bar is the run's to draw: the
     os.dup2(quiet, 1)                          # fork inherited its compile notices
     os.dup2(quiet, 2)
-    _compile(share, found)
+    _take(batch)
+
+
+@dataclass
+class _Batch:
+    """Kernels being compiled: ``groups`` (:func:`by_weight`), ``next`` (the index of the group
+    the next free process takes, shared with the helpers) and the ``helpers`` compiling."""
+
+    groups: list
+    found: dict
+    next: object
+    helpers: list
+    missing: int
+
+
+_begun: _Batch | None = None  # the batch :func:`begin` started, finished by :func:`prebuild`
 
 
 def _named(kernel: str, names) -> bool:
@@ -168,17 +194,21 @@ def _named(kernel: str, names) -> bool:
     return name in names or name.removesuffix("_serial") in names
 
 
-def prebuild(processes: int | None = None, skip=()) -> int:
-    """Compile the listed kernels missing from numba's cache over ``processes`` processes (this
-    one included; default: the CPUs this process may use), but not those named in ``skip``
-    (kernels the run will not call: see ``runtime.sim.sensors.kernels_unused``); returns how
-    many signatures were missing. A process looks at each listed signature once: a later call
-    compiles only those an earlier one skipped. Helpers only where ``fork`` is safe (Linux) and
-    this process may have children (not a daemon); elsewhere this process compiles them, as its
-    first calls would."""
-    if not enabled or os.environ.get("NUMBA_DISABLE_JIT") == "1":
+def begin(processes: int | None = None, skip=()) -> int:
+    """Start compiling the listed kernels missing from numba's cache, but not those named in
+    ``skip``, in helper processes, and return at once: the caller goes on (reading the
+    behaviour, building its program) on this process while they compile, and :func:`prebuild`,
+    before the first tick, joins them. ``processes``: this one included (default: the CPUs this
+    process may use), so one fewer helper than that. Helpers only where ``fork`` is safe
+    (Linux) and this process may have children (not a daemon); elsewhere nothing starts here
+    and :func:`prebuild` compiles them on this process, as its first calls would. Returns how
+    many signatures are missing from the cache (0: nothing to compile)."""
+    global _begun, _listed
+    if _begun is not None or not enabled or os.environ.get("NUMBA_DISABLE_JIT") == "1":
         return 0
-    entries = read_manifest()
+    if _listed is None:
+        _listed = read_manifest()
+    entries = _listed
     todo = [i for i, e in enumerate(entries) if i not in _considered and not _named(e[0], skip)]
     if not todo:
         return 0
@@ -187,14 +217,34 @@ def prebuild(processes: int | None = None, skip=()) -> int:
     cold = [entries[i] for i in todo if entries[i][0] in found and not _cached(found[entries[i][0]], entries[i][2])]
     if not cold:
         return 0
+    groups = by_weight(cold)
     forks = sys.platform.startswith("linux") and not multiprocessing.current_process().daemon
-    k = (processes or len(os.sched_getaffinity(0))) if forks else 1
-    parts = shares(cold, max(1, min(k, len(cold))))
+    k = min((processes or len(os.sched_getaffinity(0))) if forks else 1, len(groups))
     ctx = multiprocessing.get_context("fork") if forks else None
-    helpers = [ctx.Process(target=_helper, args=(share, found), daemon=True) for share in parts[1:]]
-    for p in helpers:
-        p.start()
-    _compile(parts[0], found)
-    for p in helpers:
-        p.join()
+    _begun = _Batch(groups, found, (ctx or multiprocessing).Value("q", 0), [], len(cold))
+    for _ in range(k - 1):
+        helper = ctx.Process(target=_helper, args=(_begun,), daemon=True)
+        helper.start()
+        _begun.helpers.append(helper)
     return len(cold)
+
+
+def prebuild(processes: int | None = None, skip=()) -> int:
+    """Compile the listed kernels missing from numba's cache over ``processes`` processes (see
+    :func:`begin`), but not those named in ``skip`` (kernels the run will not call: see
+    ``runtime.sim.sensors.kernels_unused``), and return when they are compiled: how many
+    signatures were missing. This process takes its part of the work, and waits for the
+    helpers' last kernels. A process looks at each listed signature once: a later call
+    compiles only those an earlier one skipped; after :func:`begin`, this finishes its batch
+    first (the skip it was given stands)."""
+    global _begun
+    missing = 0
+    for _ in range(2):  # the batch begun earlier, if any, then what it left out and is needed
+        if _begun is None and not begin(processes, skip):
+            break
+        batch, missing = _begun, missing + _begun.missing
+        _take(batch)
+        for helper in batch.helpers:
+            helper.join()
+        _begun = None
+    return missing
