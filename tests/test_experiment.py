@@ -142,11 +142,22 @@ def test_cli_options_override_the_spec(tmp_path):
 
 
 @pytest.mark.slow
-def test_same_rows_serial_and_pool(tmp_path):
+def test_same_rows_serial_and_pool(tmp_path, monkeypatch):
+    from runtime.sim.kernels import prebuild
+
+    # a fresh machine (as the fakes say): a pool's kernels compile once, before its workers start
+    compiled = []
+    monkeypatch.setattr(prebuild, "begin", lambda *a, **k: compiled.append("begin") or 27)
+    monkeypatch.setattr(prebuild, "prebuild", lambda *a, **k: compiled.append("prebuild") or 27)
     spec = write_spec(tmp_path, behaviors=(TA,))  # 2 arenas x 1 robot count x 2 trials
     serial = run_sweep(plan_for(spec, tmp_path / "serial"), workers=1, progress=False)
     assert serial.ran == 4 and not serial.failed
-    pool = run_sweep(plan_for(spec, tmp_path / "pool"), workers=2, progress=False)
+    assert "begin" not in compiled  # in-process: its trials' own prebuild, as any run's
+    compiled.clear()
+    said = []
+    pool = run_sweep(plan_for(spec, tmp_path / "pool"), workers=2, progress=False, log=said.append)
+    assert compiled == ["begin", "prebuild"]
+    assert "compiling the simulator's kernels first" in said[1] and said[0].startswith("4 trials to run")
     assert stable(pool.rows) == stable(serial.rows)
     assert {r["seed"] for r in serial.rows} == {t.seed for t in serial.plan.trials}
     assert all(r["astar_m"] > r["geodesic_m"] > 0 for r in serial.rows)
