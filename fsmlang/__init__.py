@@ -18,6 +18,30 @@ from typing import TYPE_CHECKING
 # chose otherwise; it reads this once, when it is first imported (docs/install.md).
 os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", "X86_V3 X86_V4")
 
+
+def _numpy_unpinned() -> list[str]:
+    """The CPU features numpy runs its loops with although NPY_DISABLE_CPU_FEATURES turns them
+    off: numpy was imported before this module set it (a script or notebook that imports
+    numpy first), so its runs differ from the command line's with the same seed."""
+    import sys
+
+    if "numpy" not in sys.modules:
+        return []
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:  # another numpy: nothing to compare
+        return []
+    return [f for f in os.environ["NPY_DISABLE_CPU_FEATURES"].replace(",", " ").split() if features.get(f)]
+
+
+if _numpy_unpinned():
+    import warnings
+
+    warnings.warn("numpy was imported before fsmlang, with its AVX2/AVX-512 loops: runs will not "
+                  "match `fsmlang simulate`'s bits for the same seed; import fsmlang (or runtime) "
+                  "before numpy, or set NPY_DISABLE_CPU_FEATURES=\"X86_V3 X86_V4\" before Python "
+                  "starts (docs/install.md)", RuntimeWarning, stacklevel=2)
+
 from fsmlang.errors import FsmlangError, LoadError, ReadError, UsageError
 
 if TYPE_CHECKING:

@@ -217,3 +217,25 @@ def test_importing_the_runtime_pins_numpy_to_its_baseline_loops(preset, pinned):
         assert setting == "X86_V3 X86_V4" and v3 == "False"
     else:
         assert setting == "" and v3 == avx2  # the CPU's own loops, as the user asked
+
+
+def test_a_script_that_imports_numpy_first_is_warned_that_its_runs_differ():
+    """numpy reads NPY_DISABLE_CPU_FEATURES once, at its first import: imported before
+    fsmlang, it keeps the CPU's own loops, and the user is told so instead of getting other
+    bits than the command line's without a word."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "NPY_DISABLE_CPU_FEATURES"}
+    probe = ("import numpy\nfrom numpy._core import _multiarray_umath as m\n"
+             "print(m.__cpu_features__.get('X86_V3', False))\nimport fsmlang")
+    first = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
+    if first.stdout.strip() != "True":
+        pytest.skip("this CPU has no AVX2 loops: numpy's are the baseline ones either way")
+    assert "RuntimeWarning: numpy was imported before fsmlang" in first.stderr
+    after = subprocess.run([sys.executable, "-c", "import fsmlang, numpy"], env=env, capture_output=True,
+                           text=True, check=True)
+    chosen = subprocess.run([sys.executable, "-c", "import numpy, fsmlang"], capture_output=True, text=True,
+                            check=True, env=dict(env, NPY_DISABLE_CPU_FEATURES=""))
+    assert after.stderr == "" and chosen.stderr == ""  # pinned; or the user's own choice
