@@ -18,6 +18,8 @@ from typing import TYPE_CHECKING
 # chose otherwise; it reads this once, when it is first imported (docs/install.md).
 os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", "X86_V3 X86_V4")
 
+from fsmlang.errors import FsmlangError, LoadError, ReadError, UsageError
+
 
 def _numpy_unpinned() -> list[str]:
     """The CPU features numpy runs its loops with although NPY_DISABLE_CPU_FEATURES turns them
@@ -41,8 +43,6 @@ if _numpy_unpinned():
                   "match `fsmlang simulate`'s bits for the same seed; import fsmlang (or runtime) "
                   "before numpy, or set NPY_DISABLE_CPU_FEATURES=\"X86_V3 X86_V4\" before Python "
                   "starts (docs/install.md)", RuntimeWarning, stacklevel=2)
-
-from fsmlang.errors import FsmlangError, LoadError, ReadError, UsageError
 
 if TYPE_CHECKING:
     from fsmlang.model import StateGraph
