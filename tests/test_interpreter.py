@@ -356,3 +356,23 @@ def test_a_guard_over_robots_with_others_between_reads_their_own_messages():
     assert [prog.state_names[s] for s in run.state] == ["Heard", "B", "A"]
     assert run.message_rows(np.array([0, 2])) == slice(0, 3)  # the guard's rows: a slice
     assert run.message_rows(np.array([1])) == slice(1, 2)
+
+
+def test_overflow_and_nan_in_a_controllers_arithmetic_are_values_not_warnings():
+    import warnings
+
+    prog = program("""
+        var v = 1
+        var w = 0
+        state A initial { led red on tick { v += exp(v); w = v - v } }
+        transition done: A -> A when w > 0
+    """)
+    run = start(prog, 3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a numpy RuntimeWarning would raise here
+        for _ in range(5):  # 1, 3.7, 45, 3.5e19, inf
+            run.step(quiet(3), ALIVE)
+            run.on_path(ALIVE)
+            run.finished(ALIVE)
+    assert np.isinf(run.vars["v"]).all() and np.isnan(run.vars["w"]).all()
+    assert run.transition_counts.tolist() == [0]  # NaN > 0 is false

@@ -590,6 +590,11 @@ class Program:
         return Run(self, n, seed, ctx)
 
 
+IEEE = {"divide": "ignore", "over": "ignore", "invalid": "ignore"}
+"""A controller's arithmetic is IEEE's: ``exp`` of a large number is inf, ``inf - inf`` NaN
+(which stands still, compares false); values, not warnings, while the interpreter runs."""
+
+
 def _number(value):
     """A metric's value for arithmetic: None (undefined) is NaN."""
     return math.nan if value is None else value
@@ -733,7 +738,8 @@ class Run:
         if program.stop_when is None:
             return False
         idx = np.flatnonzero(alive)
-        return bool(idx.size) and bool(_holds(program.stop_when(self, idx), idx).all())
+        with np.errstate(**IEEE):
+            return bool(idx.size) and bool(_holds(program.stop_when(self, idx), idx).all())
 
     def message_rows(self, robots: np.ndarray) -> np.ndarray | slice:
         """Rows of this tick's messages received by ``robots`` (sorted, as every selection of
@@ -829,6 +835,10 @@ class Run:
 
     def step(self, percepts, alive: np.ndarray):
         """One control step on this tick's percepts: returns (wheels (N,2), leds (N,), payload)."""
+        with np.errstate(**IEEE):
+            return self._step(percepts, alive)
+
+    def _step(self, percepts, alive: np.ndarray):
         self.percepts = percepts
         self.cache.clear()
         self._received.clear()
@@ -891,6 +901,10 @@ class Run:
 
     def on_path(self, alive: np.ndarray) -> np.ndarray:
         """Which robots form the path now: alive, in a `path` state, and its `when` holding."""
+        with np.errstate(**IEEE):
+            return self._on_path(alive)
+
+    def _on_path(self, alive: np.ndarray) -> np.ndarray:
         on = self.program.path_states[self.state] & alive
         for cs in self.program.states:
             if cs.path_when is None or not cs.state.path:
