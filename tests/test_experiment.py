@@ -141,23 +141,32 @@ def test_cli_options_override_the_spec(tmp_path):
 # --------------------------------------------------------------------------- executors
 
 
-@pytest.mark.slow
-def test_same_rows_serial_and_pool(tmp_path, monkeypatch):
+def test_a_fresh_machines_sweep_compiles_the_kernels_first_and_says_so(monkeypatch):
+    from runtime.experiments.sweep import compile_kernels_first
     from runtime.sim.kernels import prebuild
 
-    # a fresh machine (as the fakes say): a pool's kernels compile once, before its workers start
-    compiled = []
-    monkeypatch.setattr(prebuild, "begin", lambda *a, **k: compiled.append("begin") or 27)
-    monkeypatch.setattr(prebuild, "prebuild", lambda *a, **k: compiled.append("prebuild") or 27)
+    missing, compiled, said = [27], [], []
+    monkeypatch.setattr(prebuild, "begin", lambda *a, **k: missing[0])
+    monkeypatch.setattr(prebuild, "prebuild", lambda *a, **k: compiled.append(1) or missing[0])
+    compile_kernels_first(said.append)
+    assert compiled == [1] and said == ["compiling the simulator's kernels first (a fresh machine's first run only)"]
+    missing[0] = 0  # the cache holds them all: nothing said, nothing to wait for
+    compile_kernels_first(said.append)
+    assert compiled == [1] and len(said) == 1
+
+
+@pytest.mark.slow
+def test_same_rows_serial_and_pool(tmp_path, monkeypatch):
+    from runtime.experiments import sweep
+
+    first = []  # a pool's kernels compile once, before its workers start
+    monkeypatch.setattr(sweep, "compile_kernels_first", lambda log: first.append(log))
     spec = write_spec(tmp_path, behaviors=(TA,))  # 2 arenas x 1 robot count x 2 trials
     serial = run_sweep(plan_for(spec, tmp_path / "serial"), workers=1, progress=False)
     assert serial.ran == 4 and not serial.failed
-    assert "begin" not in compiled  # in-process: its trials' own prebuild, as any run's
-    compiled.clear()
-    said = []
-    pool = run_sweep(plan_for(spec, tmp_path / "pool"), workers=2, progress=False, log=said.append)
-    assert compiled == ["begin", "prebuild"]
-    assert "compiling the simulator's kernels first" in said[1] and said[0].startswith("4 trials to run")
+    assert first == []  # in-process: its first trial compiles, as any run does
+    pool = run_sweep(plan_for(spec, tmp_path / "pool"), workers=2, progress=False)
+    assert len(first) == 1
     assert stable(pool.rows) == stable(serial.rows)
     assert {r["seed"] for r in serial.rows} == {t.seed for t in serial.plan.trials}
     assert all(r["astar_m"] > r["geodesic_m"] > 0 for r in serial.rows)

@@ -96,12 +96,21 @@ def run_sweep(plan: Plan, *, workers: int | None = None, executor: str | None = 
     return SweepResult(plan, rows, ran, skipped, failed, table, pictures)
 
 
+def compile_kernels_first(log) -> None:
+    """A fresh machine: the simulator's kernels compile once, over every core, before a process
+    pool's workers start (each would otherwise compile all of them itself, writing the same
+    cache at once); it says so when there is anything to compile."""
+    from runtime.sim.kernels.prebuild import begin, prebuild
+
+    if begin():
+        log("compiling the simulator's kernels first (a fresh machine's first run only)")
+        prebuild()
+
+
 def _execute(conn, plan, pending, skipped, workers, executor, progress, log, trial_fn):
     from concurrent.futures import ProcessPoolExecutor
 
     from tqdm import tqdm
-
-    from runtime.sim.kernels.prebuild import begin, prebuild
 
     failed: list[tuple[TrialSpec, str]] = []
     ran = formed = 0
@@ -109,11 +118,8 @@ def _execute(conn, plan, pending, skipped, workers, executor, progress, log, tri
         sweep_id = _record(conn, plan, desc)
         log(f"{len(pending)} trials to run ({skipped} already stored) on {desc}; "
             f"results in {plan.out / DB_NAME}")
-        if isinstance(ex, ProcessPoolExecutor) and begin():
-            # a fresh machine: the kernels compile once, over every core, before the workers
-            # start (each would compile all of them itself, writing the same cache at once)
-            log("compiling the simulator's kernels first (a fresh machine's first run only)")
-            prebuild()
+        if isinstance(ex, ProcessPoolExecutor):
+            compile_kernels_first(log)
         bar = tqdm(total=len(plan.trials), initial=skipped, unit="trial", file=sys.stderr,
                    dynamic_ncols=True, disable=not progress, smoothing=0.1, desc="trials")
         queue = list(reversed(pending))

@@ -240,8 +240,10 @@ def prebuild(processes: int | None = None, skip=()) -> int:
     global _begun
     missing = 0
     for _ in range(2):  # the batch begun earlier, if any, then what it left out and is needed
-        if _begun is None and not begin(processes, skip):
-            break
+        if _begun is None:
+            begin(processes, skip)
+            if _begun is None:  # nothing missing
+                break
         batch, missing = _begun, missing + _begun.missing
         _take(batch)
         for helper in batch.helpers:
