@@ -181,7 +181,6 @@ class _Batch:
     found: dict
     next: object
     helpers: list
-    missing: int
 
 
 _begun: _Batch | None = None  # the batch :func:`begin` started, finished by :func:`prebuild`
@@ -221,7 +220,7 @@ def begin(processes: int | None = None, skip=()) -> int:
     forks = sys.platform.startswith("linux") and not multiprocessing.current_process().daemon
     k = min((processes or len(os.sched_getaffinity(0))) if forks else 1, len(groups))
     ctx = multiprocessing.get_context("fork") if forks else None
-    _begun = _Batch(groups, found, (ctx or multiprocessing).Value("q", 0), [], len(cold))
+    _begun = _Batch(groups, found, (ctx or multiprocessing).Value("q", 0), [])
     for _ in range(k - 1):
         helper = ctx.Process(target=_helper, args=(_begun,), daemon=True)
         helper.start()
@@ -244,7 +243,8 @@ def prebuild(processes: int | None = None, skip=()) -> int:
             begin(processes, skip)
             if _begun is None:  # nothing missing
                 break
-        batch, missing = _begun, missing + _begun.missing
+        batch = _begun
+        missing += sum(len(group) for group in batch.groups)
         _take(batch)
         for helper in batch.helpers:
             helper.join()
