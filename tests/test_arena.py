@@ -54,6 +54,7 @@ BAD = {
     "too_few_points": ("obstacle[0].polygon", "at least 3"),
     "degenerate_polygon": ("obstacle[0].polygon", "at least 3 distinct"),
     "obstacle_outside": ("obstacle[0].rect", "outside"),
+    "obstacle_far_outside": ("obstacle[1].rect[1]", "far outside any arena"),
     "nest_outside": ("nest.rect", "outside"),
     "start_outside": ("start.polygon", "outside"),
     "start_overlap": ("start.rect", "overlaps obstacle[0]"),
@@ -139,6 +140,7 @@ def test_every_bad_fixture_is_in_the_table():
 
 
 @pytest.mark.parametrize("stem", sorted(BAD))
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # refused before any geometry overflows
 def test_bad_fixture_raises(stem):
     path = BAD_DIR / f"{stem}.toml"
     field, message = BAD[stem]

@@ -55,7 +55,8 @@ Arena file reference (``arenas/<name>.toml``)::
 
 Polygons are lists of ``[x, y]`` vertices in either winding, open or closed (a repeated first
 vertex is dropped), at least three distinct points, and must be simple (no self-intersection).
-Numbers may be written as integers, and must be finite. Unknown keys are errors.
+Numbers may be written as integers, and must be finite; coordinates within ±1,000 km (anything
+further is refused before the checks that shapes lie inside the arena). Unknown keys are errors.
 
 Errors are :class:`ArenaError` with the file, a dotted field path (arrays counted from 0:
 ``obstacle[2].polygon`` is the third ``[[obstacle]]``), a message and a hint. Loading checks:
@@ -85,6 +86,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 import shapely
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -168,12 +170,26 @@ class _Spec(BaseModel):
 
 # Every number of an arena file is finite (no inf, no nan): coordinates, sizes, intensities.
 Number = Annotated[StrictFloat, Field(allow_inf_nan=False)]
-XY = tuple[Number, Number]
+
+
+def _near_the_arena(value: float) -> float:
+    """A coordinate no arena could hold is refused here, before any geometry is built of it
+    (shapely overflows on coordinates near the float range's end)."""
+    if abs(value) > MAX_COORDINATE:
+        raise ValueError(f"{value:g} m lies far outside any arena (at most {MAX_SIDE:g} m a side): "
+                         "coordinates are metres from the arena's lower left corner")
+    return value
+
+
+MAX_COORDINATE = 1000 * MAX_SIDE
+"""The largest coordinate (m) read before the checks that a shape lies inside the arena."""
+Coordinate = Annotated[Number, AfterValidator(_near_the_arena)]
+XY = tuple[Coordinate, Coordinate]
 Grey = Annotated[StrictFloat, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
 
 
 class RegionSpec(_Spec):
-    rect: tuple[Number, Number, Number, Number] | None = None
+    rect: tuple[Coordinate, Coordinate, Coordinate, Coordinate] | None = None
     polygon: Annotated[list[XY], Field(min_length=3, max_length=MAX_VERTICES)] | None = None
 
     @model_validator(mode="after")
@@ -203,9 +219,9 @@ def _one_shade(spec) -> None:
 class PatchSpec(_Spec):
     """A ``[[floor]]`` patch."""
 
-    rect: tuple[Number, Number, Number, Number] | None = None
+    rect: tuple[Coordinate, Coordinate, Coordinate, Coordinate] | None = None
     polygon: Annotated[list[XY], Field(min_length=3, max_length=MAX_VERTICES)] | None = None
-    circle: tuple[Number, Number, Number] | None = None
+    circle: tuple[Coordinate, Coordinate, Coordinate] | None = None
     grey: Grey | None = None
     colour: StrictStr | None = None
 
@@ -230,9 +246,9 @@ class ItemSpec(_Spec):
     radius: Annotated[Number, Field(gt=0.0, le=MAX_SIDE)]
     count: Annotated[StrictInt, Field(ge=1, le=MAX_ITEMS)] | None = None
     positions: Annotated[list[XY], Field(min_length=1, max_length=MAX_ITEMS)] | None = None
-    rect: tuple[Number, Number, Number, Number] | None = None
+    rect: tuple[Coordinate, Coordinate, Coordinate, Coordinate] | None = None
     polygon: Annotated[list[XY], Field(min_length=3, max_length=MAX_VERTICES)] | None = None
-    circle: tuple[Number, Number, Number] | None = None
+    circle: tuple[Coordinate, Coordinate, Coordinate] | None = None
     on_delivery: Literal["respawn", "gone"] = "respawn"
     grey: Grey | None = None
     colour: StrictStr | None = None
