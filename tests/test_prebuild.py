@@ -95,6 +95,27 @@ def test_begun_helpers_compile_while_this_process_works_and_prebuild_waits_for_t
     assert pb._begun is None
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="helpers are forked on Linux only")
+def test_while_this_process_waits_for_a_helper_the_watchers_hear_every_cores_count(monkeypatch, tmp_path):
+    import time
+
+    entries = [("m:a", 3.0, ()), ("m:b", 2.0, ()), ("m:c", 1.0, ())]
+    parent = os.getpid()
+
+    def compile_(group, found):  # a helper's kernel takes longer than this process's two
+        time.sleep(1.5 if os.getpid() != parent else 0.3)
+
+    _fake_list(monkeypatch, entries, tmp_path / "log")
+    monkeypatch.setattr(pb, "_compile", compile_)
+    heard = []
+    monkeypatch.setattr(pb, "watchers", [lambda done, total: heard.append((done, total))])
+    assert pb.prebuild(processes=2) == 3
+    assert heard and {total for _, total in heard} == {3}
+    assert heard[0][0] == 2  # this process's two done, the helper's one to come
+    assert heard[-1] == (3, 3)  # and the end of the batch
+    assert pb.progress() is None  # no batch under way any more
+
+
 def test_a_skipped_kernel_waits_for_a_later_call_and_nothing_compiles_twice(monkeypatch):
     entries = [("m:a", 1.0, ()), ("m:occlude_pairs_serial", 2.0, ()), ("m:b", 1.0, ())]
     compiled = []

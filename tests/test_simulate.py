@@ -188,10 +188,10 @@ def test_the_first_run_says_which_kernel_it_is_compiling():
     probe.__module__ = "runtime.sim.probe"  # one of the simulator's (numba's own are not named)
     kernel = numba.njit(probe)  # not cached: it compiles on its first call
     seen = []
-    with compile_notices(lambda name, done: seen.append((name, done))):
+    with compile_notices(seen.append):
         assert kernel(1) == 2
         kernel(2)  # compiled already: no notice
-    assert seen == [("probe", 0), (None, 1)]
+    assert seen == ["0 done, now probe", None]
     kernel(2.5)  # outside: nothing
     assert len(seen) == 2
 

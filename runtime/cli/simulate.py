@@ -104,9 +104,9 @@ def simulate(args) -> int:
     desc = f"{desc} ({ends})"
     bar, advance = progress_bar(total, desc, not args.quiet)
 
-    def compiling(kernel, done):
-        bar.set_description(desc if kernel is None else
-                            f"{desc}: compiling the simulator's kernels, first run only ({done} done, now {kernel})")
+    def compiling(status):
+        bar.set_description(desc if status is None else
+                            f"{desc}: compiling the simulator's kernels, first run only ({status})")
 
     try:
         with compile_notices(compiling):

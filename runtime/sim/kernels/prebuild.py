@@ -162,6 +162,8 @@ def _take(batch) -> None:
         if i >= len(batch.groups):
             return
         _compile(batch.groups[i], batch.found)
+        with batch.done.get_lock():
+            batch.done.value += len(batch.groups[i])
 
 
 def _helper(batch) -> None:
@@ -175,12 +177,31 @@ def _helper(batch) -> None:
 @dataclass
 class _Batch:
     """Kernels being compiled: ``groups`` (:func:`by_weight`), ``next`` (the index of the group
-    the next free process takes, shared with the helpers) and the ``helpers`` compiling."""
+    the next free process takes) and ``done`` (the signatures compiled so far, by any
+    process), both shared with the ``helpers`` compiling."""
 
     groups: list
     found: dict
     next: object
+    done: object
     helpers: list
+
+    @property
+    def total(self) -> int:
+        return sum(len(group) for group in self.groups)
+
+
+watchers: list = []
+"""Called with ``(done, total)`` (the signatures of the batch under way compiled by every
+process, and how many it has) each half second while this process waits for the helpers'
+last kernels, and with ``done == total`` once the batch is compiled:
+``runtime.sim.kernels.threads.compile_notices`` puts the count on the progress bar."""
+
+
+def progress() -> tuple[int, int] | None:
+    """``(done, total)`` of the batch under way (every process's), or None when none is."""
+    batch = _begun
+    return None if batch is None else (batch.done.value, batch.total)
 
 
 _begun: _Batch | None = None  # the batch :func:`begin` started, finished by :func:`prebuild`
@@ -220,7 +241,8 @@ def begin(processes: int | None = None, skip=()) -> int:
     forks = sys.platform.startswith("linux") and not multiprocessing.current_process().daemon
     k = min((processes or len(os.sched_getaffinity(0))) if forks else 1, len(groups))
     ctx = multiprocessing.get_context("fork") if forks else None
-    _begun = _Batch(groups, found, (ctx or multiprocessing).Value("q", 0), [])
+    shared = ctx or multiprocessing
+    _begun = _Batch(groups, found, shared.Value("q", 0), shared.Value("q", 0), [])
     for _ in range(k - 1):
         helper = ctx.Process(target=_helper, args=(_begun,), daemon=True)
         helper.start()
@@ -244,9 +266,14 @@ def prebuild(processes: int | None = None, skip=()) -> int:
             if _begun is None:  # nothing missing
                 break
         batch = _begun
-        missing += sum(len(group) for group in batch.groups)
+        missing += batch.total
         _take(batch)
         for helper in batch.helpers:
-            helper.join()
+            while helper.is_alive():
+                for watch in watchers:
+                    watch(batch.done.value, batch.total)
+                helper.join(0.5)
         _begun = None
+        for watch in watchers:  # all compiled
+            watch(batch.total, batch.total)
     return missing

@@ -42,11 +42,15 @@ def _threaded(size_arg: int, min_size: int):
 
 @contextlib.contextmanager
 def compile_notices(notify):
-    """While inside, call ``notify(name, done)`` when numba starts compiling one of the
-    simulator's kernels (the first run on a machine, before its cache holds the machine code;
-    ``done``: how many it has compiled so far) and ``notify(None, done)`` when none is compiling
-    any more: a progress bar can say why the first tick takes seconds."""
+    """While inside, call ``notify(status)`` when numba starts compiling one of the simulator's
+    kernels (the first run on a machine, before its cache holds the machine code), and while
+    this process waits for the other cores' last kernels (``runtime.sim.kernels.prebuild``):
+    ``status`` says how many are done (of how many, where the cores share a list) and which one
+    compiles here now; ``notify(None)`` when none is compiling any more. A progress bar can say
+    why the first tick takes seconds."""
     from numba.core import event
+
+    from runtime.sim.kernels import prebuild
 
     ours: list[str] = []  # the kernels of runtime.* being compiled, outermost first
     done = [0]
@@ -56,21 +60,35 @@ def compile_notices(notify):
         module = getattr(fn, "__module__", "") or ""
         return fn.__name__ if module.startswith("runtime.") else None  # not numba's own helpers
 
+    def count() -> str:
+        shared = prebuild.progress()  # every core's count, while they share the list
+        return f"{done[0]} done" if shared is None else f"{shared[0]} of {shared[1]} done"
+
     class Notices(event.Listener):
         def on_start(self, ev):
             name = kernel(ev)
             if name is not None:
                 ours.append(name)
-                notify(ours[0], done[0])
+                notify(f"{count()}, now {ours[0]}")
 
         def on_end(self, ev):
             if kernel(ev) is not None:
                 ours.pop()
                 done[0] += 1
-                notify(ours[0] if ours else None, done[0])
+                if ours:
+                    notify(f"{count()}, now {ours[0]}")
+                else:  # between two of the list's kernels, the count stays up
+                    notify(count() if prebuild.progress() is not None else None)
 
-    with event.install_listener("numba:compile", Notices()):
-        yield
+    def waiting(finished, total):
+        notify(None if finished >= total else f"{finished} of {total} done, the other cores finishing theirs")
+
+    prebuild.watchers.append(waiting)
+    try:
+        with event.install_listener("numba:compile", Notices()):
+            yield
+    finally:
+        prebuild.watchers.remove(waiting)
 
 
 @contextlib.contextmanager
