@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import shapely
 
+import runtime
 from fsmlang import palette
 from fsmlang.builder import load
 from runtime.sim import primitives
@@ -36,22 +37,6 @@ def _swarm(behavior, n, seed, params=None, positions=None, headings=None, arena=
     return program, world, run, world.sense(np.full(n, palette.OFF), run.payload())
 
 
-
-@pytest.mark.slow
-def test_both_controllers_move_alike_until_the_goal_is_found():
-    """Paired seeds compare the controllers on the same swarms: until a robot finds the goal they
-    do the same thing, and since call sites key their randomness by their text (not by their
-    place in the file), they draw the same numbers too, so every robot moves the same."""
-    swarms = [_swarm(b, 100, seed=7) for b in (SUBGOAL, TA)]
-    for tick in range(300):
-        steps = [run.step(percepts, world.alive) for _, world, run, percepts in swarms]
-        (w0, *_), (w1, *_) = steps
-        assert np.array_equal(w0, w1), f"wheel speeds differ at tick {tick}"
-        swarms = [(p, w, r, w.step(*step)) for (p, w, r, _), step in zip(swarms, steps, strict=True)]
-    (_, world0, run0, _), (_, world1, run1, _) = swarms
-    assert np.array_equal(world0.position, world1.position)
-    returned = run0.transition_counts[run0.program.labels.index("b")]
-    assert returned > 100  # many trips ended and began again (with draws) in those 30 s
 
 @pytest.mark.slow
 def test_task_allocation_engages_n_robots_and_rests_the_others():
@@ -423,3 +408,42 @@ def test_a_deciding_robot_that_hears_the_termination_off_the_nest_rests_at_once_
         wheels, leds, payload = run.step(percepts, world.alive)
     assert run.state[0] == program.state_index["Resting"]
     assert np.hypot(*(world.position[0] - light)) < before - 0.5  # resting, it walks up the light
+
+
+SMALL_ARENA = """
+name = "near_goal"
+size = [4.0, 2.0]
+goal = [3.0, 1.0]
+
+[nest]
+rect = [0.2, 0.4, 1.2, 1.6]
+
+[light]
+position = [0.7, 1.0]
+intensity = 3.0
+"""
+
+
+def test_the_two_controllers_run_alike_until_the_goal_is_first_found(tmp_path):
+    """Paired seeds compare the controllers on the same swarms: task allocation only adds what
+    robots do once a robot has found the goal (transition j), and call sites key their
+    randomness by their text (not by their place in the file), so until then both controllers
+    move every robot alike, drawing the same numbers, and none rests. This is also what bounds
+    the resource reduction allocation can reach (benchmarks/allocation_bound.py)."""
+    arena = tmp_path / "near_goal.toml"
+    arena.write_text(SMALL_ARENA)
+    ta, sg = load(TA).graph, load(SUBGOAL).graph
+    j = [t.label for t in ta.transitions].index("j")
+    founded = runtime.simulate(ta, arena, robots=20, seed=3, max_ticks=3000, trace=True,
+                               stop=lambda view: view.run.transition_counts[j] > 0)
+    find = founded.summary["ticks"]
+    assert founded.summary["transition_counts"]["j"] == 1 and find < 3000
+    alike = runtime.simulate(sg, arena, robots=20, seed=3, max_ticks=find, trace=True)
+    a, b = founded.trace, alike.trace
+    before = a.tick < find - 1  # the tick j fired on moved the founder differently
+    assert before.sum() > 100
+    np.testing.assert_array_equal(a.position[before], b.position[: before.sum()])
+    idle = [i for i, s in enumerate(sg.states) if s.idle]
+    assert not np.isin(b.state[: before.sum()], idle).any()  # nobody rests before the find
+    trips = alike.summary["transition_counts"]
+    assert trips["b"] >= 20 and trips["d"] > 0  # trips ended and began again (with their draws)

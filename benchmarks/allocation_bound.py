@@ -1,0 +1,122 @@
+"""How much task allocation could save at best, per pair of a stored sweep (issue 20, item 1).
+
+    python benchmarks/allocation_bound.py [STORE] [--founder LABEL] [--arenas A,B] [--limit N] [--pairs]
+
+Paired trials run the two controllers on the same seed, and the controller with task
+allocation is the other one plus states and transitions that a robot enters only once the goal
+is found: the two runs are the same, robot for robot, until the first robot finds it (its
+transition LABEL, `j` in behaviors/subgoal_task_allocation.fsm, fires). Up to that tick every
+alive robot is active in both (nothing rests before a goal is known), so whatever allocation
+does afterwards, it cannot spend fewer active robot-seconds than ``robots × tick × 0.1 s``;
+nor can its path form before that tick. For each pair of the store (both controllers' trials)
+this reruns the task-allocation trial up to the first firing of LABEL only, and prints, per
+arena and over the arenas: the find tick, the formation ticks, how often allocation formed its
+path sooner, and the resource reduction as Table III defines it (``1 - median active
+robot-seconds with / without``, formed trials) beside the largest it could be (the same with
+``robots × find × 0.1 s`` for the numerator). The store's trials must be of the controllers on
+disk (their sha256 is checked).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sqlite3
+import statistics
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import fsmlang  # noqa: E402  (before numpy: the pinned loops, docs/install.md)
+import runtime  # noqa: E402
+from runtime.experiments.plan import _sources_digest, behavior_sources  # noqa: E402
+
+WITHOUT, WITH = "subgoal", "subgoal_task_allocation"
+
+
+def pairs(store: Path):
+    conn = sqlite3.connect(store)
+    conn.row_factory = sqlite3.Row
+    rows = [dict(r) for r in conn.execute("SELECT * FROM trials")]
+    by_cell: dict[tuple, dict] = {}
+    for r in rows:
+        by_cell.setdefault((r["arena_name"], r["robots"], r["trial"]), {})[r["behavior_name"]] = r
+    return [(cell, d[WITHOUT], d[WITH]) for cell, d in sorted(by_cell.items()) if WITHOUT in d and WITH in d]
+
+
+def find_tick(trial: dict, label: str) -> int | None:
+    """The tick at which the trial's founder transition first fires (None: never, to its end)."""
+    graph = fsmlang.load(str(ROOT / trial["behavior"]))
+    index = [t.label for t in graph.transitions].index(label)
+    stop = lambda view: view.run.transition_counts[index] > 0  # noqa: E731
+    run = runtime.simulate(graph, trial["arena"], robots=trial["robots"], seed=trial["seed"],
+                           max_ticks=trial["ticks"], params=json.loads(trial["params_json"]) or None,
+                           failures=json.loads(trial["failures_json"]) if trial["failures_json"] else None,
+                           stop=stop)
+    return run.summary["ticks"] if run.summary["transition_counts"][label] > 0 else None
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("store", nargs="?", default=str(ROOT / "out" / "results-paper100" / "trials.sqlite"))
+    p.add_argument("--founder", default="j", help="the transition by which a robot first finds the goal")
+    p.add_argument("--limit", type=int, default=None, help="only the first N pairs")
+    p.add_argument("--pairs", action="store_true", help="also print each pair (JSON lines)")
+    p.add_argument("--arenas", default=None, help="only these arenas (comma-separated names)")
+    args = p.parse_args(argv)
+    found = pairs(Path(args.store))
+    if args.arenas:
+        found = [pair for pair in found if pair[0][0] in args.arenas.split(",")]
+    found = found[: args.limit]
+    for _, a, b in found[:1]:
+        for trial in (a, b):
+            _, shas = behavior_sources(ROOT / trial["behavior"])
+            if _sources_digest(shas) != trial["behavior_sha256"]:
+                sys.exit(f"{trial['behavior']} differs from the controller the store's trials ran")
+    per_arena: dict[str, list] = {}
+    for (arena, robots, t), without, with_ in found:
+        find = find_tick(with_, args.founder)
+        spent = robots * (find or 0) * 0.1  # every alive robot active up to the find (no failures here)
+        row = {"arena": arena, "trial": t, "seed": with_["seed"], "find": find,
+               "formed_without": without["formation_tick"], "formed_with": with_["formation_tick"],
+               "active_without": without["active_robot_seconds"] if without["formed"] else None,
+               "active_with": with_["active_robot_seconds"] if with_["formed"] else None,
+               "spent_before_find": spent}
+        per_arena.setdefault(arena, []).append(row)
+        if args.pairs:
+            print(json.dumps(row), flush=True)
+    print("| arena | pairs | median find tick | median formed without | median formed with | "
+          "sooner with | median ticks from the find to formation without | mean reduction (%) | "
+          "mean largest possible (%) |")
+    print("| :--- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+
+    def median(rows, key):
+        values = [r[key] for r in rows if r[key] is not None]
+        return f"{statistics.median(values):.0f}" if values else "–"
+
+    every, reductions, bounds = [], [], []
+    for arena, rows in per_arena.items():
+        every += rows
+        both = [r for r in rows if r["formed_without"] is not None and r["formed_with"] is not None]
+        sooner = sum(r["formed_with"] < r["formed_without"] for r in both)
+        lead = [{"lead": r["formed_without"] - r["find"]} for r in both if r["find"] is not None]
+        # as Table III: 1 - median active robot-seconds with / without, over formed trials
+        base = [r["active_without"] for r in rows if r["active_without"] is not None]
+        with_ = [r["active_with"] for r in rows if r["active_with"] is not None]
+        spent = [r["spent_before_find"] for r in rows if r["find"] is not None]
+        if base and with_ and spent:
+            reductions.append(1 - statistics.median(with_) / statistics.median(base))
+            bounds.append(1 - statistics.median(spent) / statistics.median(base))
+        print(f"| {arena} | {len(rows)} | {median(rows, 'find')} | {median(rows, 'formed_without')} | "
+              f"{median(rows, 'formed_with')} | {sooner}/{len(both)} | {median(lead, 'lead')} | "
+              f"{100 * reductions[-1]:.1f} | {100 * bounds[-1]:.1f} |")
+    print(f"\nOver the arenas ({len(every)} pairs): mean resource reduction "
+          f"{100 * statistics.mean(reductions):.1f}%, the largest it could be "
+          f"{100 * statistics.mean(bounds):.1f}% (means over the arenas, as Table III's).")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
