@@ -6,6 +6,7 @@ markers. Other sections are left as they are.
     python benchmarks/results.py main bench       # only these
     python benchmarks/results.py table3 faults    # the sweeps: 240, 80 and 80 trials, long
     python benchmarks/results.py success100       # 160 trials at 100 robots, long
+    python benchmarks/results.py allocation       # its pairs rerun to the first find, long
     python benchmarks/results.py table3 --stored  # what a sweep's folder holds, no new trial
     python benchmarks/results.py library          # the library's controllers, and their pictures
 
@@ -47,6 +48,7 @@ TITLES = {
     "bench": "Simulator throughput",
     "table3": "The paper's Table III",
     "success100": "Success at 100 robots: 10 trials per arena",
+    "allocation": "How much task allocation could save",
     "faults": "Fault tolerance",
     "library": "The library of controllers",
 }
@@ -251,6 +253,18 @@ def success100() -> str:
     return section([command], text, note)
 
 
+def allocation() -> str:
+    """How much task allocation could save, beside what it saved, on the success100 sweep's
+    pairs (benchmarks/allocation_bound.py; run success100 first)."""
+    argv = [sys.executable, "benchmarks/allocation_bound.py", "out/results-paper100/trials.sqlite"]
+    out, _ = run(argv)
+    note = ("Until the first robot finds the goal the two controllers move every robot alike and "
+            "every robot is active, so allocation spends at least robots × that tick × 0.1 s: "
+            "the largest reduction it could reach. Definitions: "
+            "[paper-controller.md](paper-controller.md#choices-where-the-paper-is-vague) (How much allocation can save).")
+    return section(["python benchmarks/allocation_bound.py out/results-paper100/trials.sqlite"], out, note)
+
+
 def faults() -> str:
     c1, t1 = sweep("experiments/fault_tolerance.toml", "out/results-faults")
     c2, t2 = sweep("experiments/packet_loss.toml", "out/results-loss")
@@ -311,7 +325,8 @@ def _figure(v) -> str:
 
 
 SECTIONS = {"main": main_job, "arenas": arenas, "check": check, "bench": bench,
-            "table3": table3, "success100": success100, "faults": faults, "library": library}
+            "table3": table3, "success100": success100, "allocation": allocation, "faults": faults,
+            "library": library}
 
 
 def _m(v) -> str | None:
