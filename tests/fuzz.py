@@ -65,7 +65,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+# isort: off
+import fsmlang  # noqa: F401  (before numpy: the command line's loops, fsmlang/__init__.py)
 import numpy as np
+# isort: on
 
 REPO = Path(__file__).resolve().parents[1]
 KINDS = ("controller", "arena", "spec", "trace")
