@@ -9,7 +9,8 @@ transition LABEL, `j` in behaviors/subgoal_task_allocation.fsm, fires). Up to th
 alive robot is active in both (nothing rests before a goal is known), so whatever allocation
 does afterwards, it cannot spend fewer active robot-seconds than ``robots × tick × 0.1 s``;
 nor can its path form before that tick. For each pair of the store (both controllers' trials)
-this reruns the task-allocation trial up to the first firing of LABEL only, and prints, per
+this takes the first firing of LABEL stored with the task-allocation trial (stores written
+before the summary had `first_fired` lack it: then it reruns the trial up to it), and prints, per
 arena and over the arenas: the find tick, the formation ticks, how often allocation formed its
 path sooner, and the resource reduction as Table III defines it (``1 - median active
 robot-seconds with / without``, formed trials) beside the largest it could be (the same with
@@ -47,7 +48,10 @@ def pairs(store: Path):
 
 
 def find_tick(trial: dict, label: str) -> int | None:
-    """The tick at which the trial's founder transition first fires (None: never, to its end)."""
+    """The tick at which the trial's founder transition first fires (None: never, to its end):
+    as stored with the trial (``first_fired_json``), else by rerunning it up to that tick."""
+    if trial.get("first_fired_json"):
+        return json.loads(trial["first_fired_json"]).get(label)
     graph = fsmlang.load(str(ROOT / trial["behavior"]))
     index = [t.label for t in graph.transitions].index(label)
     stop = lambda view: view.run.transition_counts[index] > 0  # noqa: E731
@@ -55,7 +59,7 @@ def find_tick(trial: dict, label: str) -> int | None:
                            max_ticks=trial["ticks"], params=json.loads(trial["params_json"]) or None,
                            failures=json.loads(trial["failures_json"]) if trial["failures_json"] else None,
                            stop=stop)
-    return run.summary["ticks"] if run.summary["transition_counts"][label] > 0 else None
+    return run.summary["first_fired"][label]
 
 
 def main(argv=None) -> int:

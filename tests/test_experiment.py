@@ -447,7 +447,7 @@ def test_a_database_from_before_metrics_is_migrated_keeping_its_trials(tmp_path)
     db = tmp_path / "trials.sqlite"
     old_schema = (SCHEMA.replace("    astar_m REAL,\n    geodesic_m REAL,\n",
                                  "    astar_m REAL NOT NULL,\n    geodesic_m REAL NOT NULL,\n")
-                  .replace(",\n    metrics_json TEXT\n);", "\n);"))
+                  .replace(",\n    metrics_json TEXT,\n    first_fired_json TEXT\n);", "\n);"))
     assert "metrics_json" not in old_schema.split("CREATE TABLE IF NOT EXISTS trials")[1]
     old = sqlite3.connect(str(db))
     old.executescript(old_schema)
@@ -463,9 +463,11 @@ def test_a_database_from_before_metrics_is_migrated_keeping_its_trials(tmp_path)
     old.close()
     conn = connect(db)
     info = {r[1]: r[3] for r in conn.execute("PRAGMA table_info(trials)")}
-    assert "metrics_json" in info and info["astar_m"] == 0 and info["geodesic_m"] == 0
+    assert "metrics_json" in info and "first_fired_json" in info
+    assert info["astar_m"] == 0 and info["geodesic_m"] == 0
     row = dict(conn.execute("SELECT * FROM trials").fetchone())
     assert row["key"] == "k1" and row["astar_m"] == 5.0 and row["metrics_json"] is None
+    assert row["first_fired_json"] is None  # not known for a trial stored before it
     conn.close()
     connect(db).close()  # a second open finds nothing to do
 

@@ -66,7 +66,7 @@ def test_json_summary_has_the_documented_keys(capsys):
     summary = json.loads(capsys.readouterr().out)
     for key in ("behavior", "arena", "robots", "seed", "ticks", "formed", "formation_tick", "path_length_m",
                 "path", "active_robot_seconds", "engaged_robots", "state_counts", "transition_counts",
-                "wall_seconds"):
+                "first_fired", "wall_seconds"):
         assert key in summary
     assert summary["robots"] == 10 and summary["ticks"] == 30
     assert sum(summary["state_counts"].values()) == 10
@@ -171,6 +171,15 @@ def test_a_sparse_trace_still_counts_every_firing(tmp_path):
     # the records' own `fired` see only one tick in five; the counts see them all
     assert tr.fired_count.sum() == result.transition_counts.sum() > (tr.fired >= 0).sum()
     assert tr.fired_count.sum(axis=0).tolist() == result.transition_counts.tolist()
+    # the summary's first firing of each label: the first record whose count of it is not zero
+    first = result.summary()["first_fired"]
+    assert set(first) == set(result.labels) and None in first.values()  # some never fire
+    for j, label in enumerate(result.labels):
+        seen = np.flatnonzero(tr.fired_count[:, j])
+        if seen.size == 0:
+            assert first[label] is None
+        else:  # a record counts the ticks since the one before it
+            assert tr.tick[seen[0]] - 5 < first[label] <= tr.tick[seen[0]]
     # ... and so do the replay's "transitions fired so far"
     d = replay_data(tr)
     cum = np.frombuffer(base64.b64decode(d["fired_cum"]), "<i4").reshape(d["frames"], -1)

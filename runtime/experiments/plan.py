@@ -34,7 +34,7 @@ SEED_SCHEME = "fsmlang-trial/1"
 CSV_COLUMNS = ["behavior", "behavior_name", "arena", "arena_name", "robots", "trial", "seed",
                "max_ticks", "ticks", "formed", "formation_tick", "path_length_m", "path_intact", "astar_m",
                "geodesic_m", "path_ratio", "active_robot_seconds", "engaged_robots", "wall_seconds",
-               "params", "failures", "state_counts", "transition_counts", "behavior_sha256",
+               "params", "failures", "state_counts", "transition_counts", "first_fired", "behavior_sha256",
                "arena_sha256", "version", "key", "sweep_id", "finished"]
 """The fixed columns of ``trials.csv`` (runtime.experiments.store); declared metrics follow."""
 

@@ -13,8 +13,9 @@ gives new keys, and the old rows stay in the database but leave the exports. Wit
 Declared metrics (a spec's ``[metrics]``) go into ``metrics_json`` (each metric's value at the
 trial's last tick) and become columns of ``trials.csv`` after the fixed ones. A trial in an
 arena without a goal has no path: ``formed`` 0, the path columns and ``astar_m`` /
-``geodesic_m`` NULL. Databases from before ``path_intact``, ``metrics_json`` or the nullable
-reference paths are brought up to date when opened (their trials keep their keys).
+``geodesic_m`` NULL. Databases from before ``path_intact``, ``metrics_json``,
+``first_fired_json`` or the nullable reference paths are brought up to date when opened (their
+trials keep their keys).
 """
 
 from __future__ import annotations
@@ -81,7 +82,8 @@ CREATE TABLE IF NOT EXISTS trials (
     wall_seconds REAL NOT NULL,
     version TEXT NOT NULL,
     finished TEXT NOT NULL,
-    metrics_json TEXT
+    metrics_json TEXT,
+    first_fired_json TEXT
 );
 """
 
@@ -95,7 +97,7 @@ TRIAL_COLUMNS = ["key", "sweep_id", "behavior", "behavior_name", "behavior_sha25
                  "path_json",
                  "active_robot_seconds", "engaged_robots", "state_counts_json",
                  "transition_counts_json", "astar_m", "geodesic_m", "wall_seconds", "version",
-                 "finished", "metrics_json"]
+                 "finished", "metrics_json", "first_fired_json"]
 
 
 def connect(path: Path) -> sqlite3.Connection:
@@ -120,6 +122,9 @@ def connect(path: Path) -> sqlite3.Connection:
         if "metrics_json" not in have:  # from before declared metrics: its trials declared none
             conn.execute("ALTER TABLE trials ADD COLUMN metrics_json TEXT")
             have.add("metrics_json")
+        if "first_fired_json" not in have:  # from before the summary had it: NULL, not known
+            conn.execute("ALTER TABLE trials ADD COLUMN first_fired_json TEXT")
+            have.add("first_fired_json")
         _nullable_reference_paths(conn)
         for table, columns in (("trials", TRIAL_COLUMNS), ("sweeps", SWEEP_COLUMNS),
                                ("arenas", ARENA_COLUMNS)):
@@ -199,6 +204,7 @@ def store_trial(conn, sweep_id: int, plan: Plan, t: TrialSpec, summary: dict) ->
         "astar_m": a.astar_m, "geodesic_m": a.geodesic_m,
         "wall_seconds": summary["wall_seconds"], "version": summary["version"], "finished": _now(),
         "metrics_json": json.dumps(summary["metrics"]) if "metrics" in summary else None,
+        "first_fired_json": json.dumps(summary["first_fired"]) if "first_fired" in summary else None,
     }
     conn.execute(f"INSERT OR IGNORE INTO trials ({', '.join(TRIAL_COLUMNS)}) VALUES "
                  f"({', '.join('?' * len(TRIAL_COLUMNS))})", [row[c] for c in TRIAL_COLUMNS])
@@ -223,7 +229,7 @@ def load_rows(conn, plan: Plan) -> list[dict]:
         d["formed"] = bool(d["formed"])
         d["path_intact"] = None if d["path_intact"] is None else bool(d["path_intact"])
         for col in ("params_json", "failures_json", "path_json", "state_counts_json",
-                    "transition_counts_json", "metrics_json"):
+                    "transition_counts_json", "metrics_json", "first_fired_json"):
             d[col[:-5]] = json.loads(d.pop(col)) if d[col] is not None else None
         d["path_ratio"] = (round(d["path_length_m"] / d["geodesic_m"], 6)
                            if d["path_length_m"] is not None and d["geodesic_m"] else None)

@@ -664,6 +664,7 @@ class Run:
         self.requests: dict[tuple, np.ndarray] = {}  # world actions of this step: key -> robots
         self.metric_source = None  # the run's DeclaredMetrics (its values of this tick), if any
         self.transition_counts = np.zeros(len(program.labels), dtype=np.int64)
+        self.first_fired = np.full(len(program.labels), -1, dtype=np.int64)  # tick, -1 never
         self.fired = np.full(n, -1, dtype=np.int16)  # transition fired this tick, -1 none
         # Initial values: constants now; the others (sensors, random draws, other variables) at
         # the first control step, in declaration order.
@@ -935,6 +936,8 @@ class Run:
         if target.on_entry is not None:
             target.on_entry(self, idx)
         self.transition_counts[t_index] += idx.size
+        if self.first_fired[t_index] < 0:
+            self.first_fired[t_index] = self.tick
         self.fired[idx] = t_index
 
 

@@ -40,6 +40,7 @@ class Result:
     labels: list[str]
     final_states: np.ndarray
     transition_counts: np.ndarray
+    first_fired: np.ndarray  # the tick each transition first fired, -1 never
     wall_seconds: float
     params: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
@@ -75,6 +76,7 @@ class Result:
             "engaged_robots": mt.engaged_robots,
             "state_counts": {name: int(c) for name, c in zip(self.state_names, counts, strict=True)},
             "transition_counts": {lb: int(c) for lb, c in zip(self.labels, self.transition_counts, strict=True)},
+            "first_fired": {lb: (int(t) if t >= 0 else None) for lb, t in zip(self.labels, self.first_fired, strict=True)},
             "wall_seconds": round(self.wall_seconds, 3),
         }
 
@@ -154,7 +156,7 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
     return Result(behavior=graph.name, arena=arena.name, robots=robots, seed=seed, ticks=tick + 1,
                   metrics=metrics, state_names=program.state_names, labels=program.labels,
                   final_states=run.state.astype(np.int64), transition_counts=run.transition_counts,
-                  wall_seconds=wallclock.perf_counter() - started, params=program.params, timings=timings,
+                  first_fired=run.first_fired, wall_seconds=wallclock.perf_counter() - started, params=program.params, timings=timings,
                   observer=observer, path_metrics=arena.goal is not None)
 
 
