@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import math
 import os
 import signal
@@ -528,3 +529,37 @@ def _gone(pid: int) -> bool:
         except ProcessLookupError:
             return True
         return False
+
+
+def test_the_allocation_bound_reads_the_stored_first_find_and_computes_table_iiis_reduction(tmp_path, capsys):
+    """benchmarks/allocation_bound.py on a store of two pairs whose trials carry `first_fired`:
+    no trial is rerun, and the reduction and its bound are Table III's (1 - median active
+    robot-seconds with / without), the bound with robots x find tick x 0.1 s for the numerator."""
+    spec = importlib.util.spec_from_file_location("allocation_bound", REPO / "benchmarks" / "allocation_bound.py")
+    bound = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bound)
+    conn = connect(tmp_path / "trials.sqlite")
+    conn.execute("INSERT INTO sweeps (started, version, spec_json, behaviors_json) VALUES ('t', 'v', '{}', '{}')")
+    cols = ["key", "sweep_id", "behavior", "behavior_name", "behavior_sha256", "arena", "arena_name",
+            "arena_sha256", "robots", "trial", "seed", "max_ticks", "params_json", "ticks", "formed",
+            "formation_tick", "path_json", "active_robot_seconds", "engaged_robots", "state_counts_json",
+            "transition_counts_json", "wall_seconds", "version", "finished", "first_fired_json"]
+    # (arena, active without, active with, find tick with, formed without, formed with)
+    for arena, base, treated, find, formed_sg, formed_ta in [("open1", 1000.0, 400.0, 200, 900, 800),
+                                                              ("open2", 2000.0, 1500.0, 500, 1000, 1200)]:
+        for name, active, formed, first in [(bound.WITHOUT, base, formed_sg, None),
+                                            (bound.WITH, treated, formed_ta, find)]:
+            path = f"behaviors/{name}.fsm"
+            sha = _sources_digest(behavior_sources(REPO / path)[1])
+            conn.execute(f"INSERT INTO trials ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})",
+                         [f"{arena}-{name}", 1, path, name, sha, arena, arena, "a", 10, 0, 7, 30000, "{}",
+                          formed + 100, 1, formed, "[]", active, 5, "{}", "{}", 1.0, "v", "t",
+                          json.dumps({"j": first})])
+    conn.commit()
+    conn.close()
+    assert bound.main([str(tmp_path / "trials.sqlite")]) == 0
+    out = capsys.readouterr().out
+    # open1: 1 - 400/1000 = 60%, at best 1 - 10*200*0.1/1000 = 80%; open2: 25%, 75%; sooner 1/1, 0/1
+    assert "| open1 | 1 | 200 | 900 | 800 | 1/1 | 700 | 60.0 | 80.0 |" in out
+    assert "| open2 | 1 | 500 | 1000 | 1200 | 0/1 | 500 | 25.0 | 75.0 |" in out
+    assert "mean resource reduction 42.5%, the largest it could be 77.5%" in out
