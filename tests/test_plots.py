@@ -76,6 +76,14 @@ def test_custom_size_and_no_firings(tmp_path):
     assert Image.open(out).size == (300, 200)
 
 
+@needs_mpl
+@pytest.mark.filterwarnings("error::UserWarning")
+def test_one_record_at_a_tick_too_large_for_a_tick_to_show_plots_without_a_warning(tmp_path):
+    tr = synthetic_trace(records=1)
+    tr.tick[:] = 2**60  # 0.1 s on top of it is lost in the float: the time axis had no width
+    assert plots.plot_states(tr, tmp_path / "s.png").exists()
+
+
 def test_missing_matplotlib(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     with pytest.raises(MissingExtraError, match=r"pip install 'fsmlang\[plots\]'"):

@@ -179,7 +179,9 @@ def state_figure(trace: Trace | str | Path, size: tuple[float, float] | None = N
                              label="not entered:\n" + _wrap(unseen)))
     n_robots = tr.position.shape[1]
     ax.set_ylim(0, max(1, n_robots))
-    ax.set_xlim(secs[0], secs[-1] if secs[-1] > secs[0] else secs[0] + ts)
+    # one record, or a fuzzed trace's ticks too large for a tick to show: a span matplotlib keeps
+    span = max(abs(ts), 1e-6 * max(1.0, abs(float(secs[0]))))
+    ax.set_xlim(secs[0], secs[-1] if secs[-1] > secs[0] else secs[0] + span)
     ax.set_ylabel("robots")
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False,
               title="state (LED colour)", fontsize=9, title_fontsize=9)
