@@ -1,14 +1,16 @@
-"""Where a first run's time goes before its first tick: numba compiling the simulator's kernels.
+"""Where a first run's time goes before its first tick: loading or compiling the simulator's kernels.
 
-    python benchmarks/cold_start.py [--behavior FILE] [--robots N] [--ticks T]
+    python benchmarks/cold_start.py [--behavior FILE] [--robots N] [--ticks T] [--compile | --one-process]
 
 Runs the behaviour (default: behaviors/subgoal.fsm in open1, 100 robots, 1 tick) in a child
-process with an empty numba cache and an empty parser cache, as on a fresh machine, and prints
+process with an empty numba cache and an empty parser cache, as in a fresh checkout, and prints
 the child's wall time from start to exit and, per kernel, the seconds numba spent compiling it
-(outermost compilations only: a kernel's helpers count in it). Before the first tick the run
-compiles the kernels its list names on every core (runtime/sim/kernels/prebuild.py): the seconds
-listed are this process's share; ``--one-process`` turns that off, so that every kernel compiles
-here, in the order a tick first calls them (the first one also pays numba's own start-up).
+(outermost compilations only: a kernel's helpers count in it). A fresh checkout loads the
+kernels' shipped machine code (runtime/sim/kernels/shipped.py) and compiles none, where it fits
+the machine. ``--compile`` leaves it out, as on a platform it does not fit: before the first
+tick the run compiles the kernels its list names on every core (runtime/sim/kernels/prebuild.py),
+and the seconds listed are this process's share; ``--one-process`` compiles every kernel here,
+in the order a tick first calls them (the first one also pays numba's own start-up).
 """
 
 from __future__ import annotations
@@ -48,11 +50,16 @@ def main(argv=None) -> int:
     p.add_argument("--behavior", default=str(ROOT / "behaviors" / "subgoal.fsm"))
     p.add_argument("--robots", type=int, default=100)
     p.add_argument("--ticks", type=int, default=1)
+    p.add_argument("--compile", action="store_true",
+                   help="compile every kernel, not loading the shipped machine code "
+                        "(FSMLANG_SHIPPED_KERNELS=0: a platform it is not for)")
     p.add_argument("--one-process", action="store_true",
                    help="compile every kernel in the run's process, on its first call (no prebuild)")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as cold:
         env = dict(os.environ, NUMBA_CACHE_DIR=f"{cold}/numba", XDG_CACHE_HOME=f"{cold}/xdg")
+        if args.compile or args.one_process:
+            env["FSMLANG_SHIPPED_KERNELS"] = "0"
         t0 = time.perf_counter()
         done = subprocess.run([sys.executable, "-c", CHILD, args.behavior, str(args.robots),
                                str(args.ticks), "one" if args.one_process else "all"], env=env, cwd=ROOT, capture_output=True, text=True)

@@ -1,5 +1,7 @@
 """Write runtime/sim/kernels/prebuild.txt: the kernels a fresh machine compiles on every core
-before its first tick (runtime/sim/kernels/prebuild.py), with their compile seconds.
+before its first tick (runtime/sim/kernels/prebuild.py), with their compile seconds; and their
+machine code, which a fresh checkout loads instead of compiling, into
+runtime/sim/kernels/compiled/ (runtime/sim/kernels/shipped.py). Run it after changing a kernel.
 
     NUMBA_CACHE_DIR=$(mktemp -d) python benchmarks/record_prebuild.py
 
@@ -84,4 +86,7 @@ def _start_numba() -> None:
 
 
 if __name__ == "__main__":
+    from runtime.sim.kernels import shipped
+
     print(f"{record()} signatures written to {prebuild.MANIFEST}")
+    print(f"{shipped.write(prebuild.dispatchers().values())} kernels' machine code written to {shipped.SHIPPED}")

@@ -46,6 +46,7 @@ TITLES = {
     "arenas": "Arenas: A* and geodesic lengths",
     "check": "`fsmlang check` on a large controller",
     "bench": "Simulator throughput",
+    "cpu": "Kernels for a generic CPU or for this one",
     "table3": "The paper's Table III",
     "success100": "Success at 100 robots: 10 trials per arena",
     "allocation": "How much task allocation could save",
@@ -151,14 +152,21 @@ def main_job() -> str:
         commands.append(f"NUMBA_CACHE_DIR=$(mktemp -d) XDG_CACHE_HOME=$(mktemp -d) "
                         f"fsmlang simulate {behavior} --max-ticks 1 --json")
         _, first_tick = run([fsmlang(), "simulate", behavior, "--max-ticks", "1", "--json"], env)
+    with tempfile.TemporaryDirectory() as cold:  # the same, compiling every kernel instead
+        env = dict(os.environ, NUMBA_CACHE_DIR=f"{cold}/numba", XDG_CACHE_HOME=f"{cold}/xdg",
+                   FSMLANG_SHIPPED_KERNELS="0")
+        commands.append(f"FSMLANG_SHIPPED_KERNELS=0 NUMBA_CACHE_DIR=$(mktemp -d) XDG_CACHE_HOME=$(mktemp -d) "
+                        f"fsmlang simulate {behavior} --max-ticks 1 --json")
+        _, compiling = run([fsmlang(), "simulate", behavior, "--max-ticks", "1", "--json"], env)
     headers = ["behaviour", "arena", "robots", "seed", "formed", "formation tick", "path (m)",
                "ticks", "active robot-s", "engaged robots", "simulation (s)", "whole command (s)"]
     body = table(headers, rows)
-    body += (f"\n\nWith empty caches (the first run on a machine, while numba compiles the "
-             f"kernels and lark builds the parser tables) the first command took "
+    body += (f"\n\nWith empty caches (the first run in a fresh checkout: numba loads the "
+             f"kernels' shipped machine code, lark builds the parser tables) the first command took "
              f"{wall:.1f} s in all ({s['wall_seconds']:.1f} s of simulation); a run of one tick "
-             f"with empty caches, {first_tick:.1f} s (the time to the first tick: mostly numba "
-             f"compiling the kernels a tick uses).\n")
+             f"with empty caches, {first_tick:.1f} s (the time to the first tick); and compiling "
+             f"every kernel instead (`FSMLANG_SHIPPED_KERNELS=0`: a platform the shipped machine "
+             f"code is not for), {compiling:.1f} s.\n")
     note = ("*simulation*: the summary's `wall_seconds` (the ticks); *whole command*: the "
             "process from start to exit, imports included. Ticks are 0.1 s of simulated time.")
     return section(commands, body, note)
@@ -215,6 +223,34 @@ def bench() -> str:
             "range-and-bearing 3 m with line of sight, 10 physics substeps "
             "(see [performance.md](performance.md)). The large swarms run a few ticks only.")
     return section([" ".join(["fsmlang bench", *argv, "--json"]) for argv in commands], table(headers, rows), note)
+
+
+def cpu() -> str:
+    """The kernels compiled for a generic x86-64 (the runtime's default, whose machine code
+    ships) against the host's own CPU model: the same bench, alternating, twice each."""
+    import llvmlite.binding as ll
+
+    argv = ["bench", "--robots", "100,1000", "--ticks", "300", "--json"]
+    host = ll.get_host_cpu_name()
+    rows, commands = [], []
+    with tempfile.TemporaryDirectory() as host_cache:
+        settings = [("generic", {"NUMBA_CPU_NAME": "generic"}),
+                    (f"this machine's ({host})", {"NUMBA_CPU_NAME": host, "NUMBA_CACHE_DIR": host_cache})]
+        commands = [f"NUMBA_NUM_THREADS=1 fsmlang {' '.join(argv)}",
+                    f"NUMBA_NUM_THREADS=1 NUMBA_CPU_NAME={host} NUMBA_CACHE_DIR=$(mktemp -d) fsmlang {' '.join(argv)}"]
+        for attempt in (1, 2):
+            for name, extra in settings:
+                out, _ = run([fsmlang(), *argv], dict(os.environ, NUMBA_NUM_THREADS="1", **extra))
+                for r in json.loads(out):
+                    rows.append([name, attempt, r["robots"], f"{r['real_time_factor']:.2f}", steady(r),
+                                 f"{r['ms_per_tick']['pairs']:.3f}", f"{r['ms_per_tick']['sensing']:.3f}",
+                                 f"{r['ms_per_tick']['physics']:.3f}"])
+    headers = ["kernels compiled for", "run", "robots", "× real time", "× real time, last half",
+               "pairs (ms/tick)", "sensing (ms/tick)", "physics (ms/tick)"]
+    note = ("Physics (pymunk, no numba) shows the machine's own spread between runs; pairs and "
+            "sensing are numba's kernels. One numba thread; the host's kernels compile in the "
+            "bench's warm-up, which its figures leave out (see [performance.md](performance.md)).")
+    return section(commands, table(headers, rows), note)
 
 
 # --stored: the sweep sections report what their folders hold and run no new trial (a sweep
@@ -324,7 +360,7 @@ def _figure(v) -> str:
     return "–" if v is None else f"{v:.3f}" if isinstance(v, float) and not float(v).is_integer() else f"{v:g}"
 
 
-SECTIONS = {"main": main_job, "arenas": arenas, "check": check, "bench": bench,
+SECTIONS = {"main": main_job, "arenas": arenas, "check": check, "bench": bench, "cpu": cpu,
             "table3": table3, "success100": success100, "allocation": allocation, "faults": faults,
             "library": library}
 

@@ -17,6 +17,11 @@ from typing import TYPE_CHECKING
 # swarm amplifies one bit into another run. So numpy keeps to its baseline loops unless the user
 # chose otherwise; it reads this once, when it is first imported (docs/install.md).
 os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", "X86_V3 X86_V4")
+# And numba compiles the runtime's kernels for a generic x86-64, not for this machine's own CPU
+# model: the machine code shipped in runtime/sim/kernels/compiled/ then loads on any machine,
+# and a fresh checkout's first tick comes without compiling (runtime/sim/kernels/shipped.py;
+# measured no slower: docs/performance.md). Read once, when numba is first imported.
+os.environ.setdefault("NUMBA_CPU_NAME", "generic")
 
 from fsmlang.errors import FsmlangError, LoadError, ReadError, UsageError
 

@@ -1,5 +1,5 @@
 """The kernels compiled on every core before a fresh machine's first tick
-(runtime.sim.kernels.prebuild)."""
+(runtime.sim.kernels.prebuild), and their shipped machine code (runtime.sim.kernels.shipped)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import numba.types as nt
 import pytest
 
 from runtime.sim.kernels import prebuild as pb
+from runtime.sim.kernels import shipped
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -184,16 +185,68 @@ print(",".join(sorted(set(compiled))))
 """
 
 
-@pytest.mark.slow  # compiles every listed kernel with an empty cache: ~20 s on 2 cores
-def test_after_the_prebuild_the_main_jobs_first_ticks_compile_nothing(tmp_path):
+def _prebuild_then_probe(tmp_path, use_shipped: bool) -> tuple[int, str]:
+    """With an empty numba cache: how many signatures ``prebuild()`` found missing (the shipped
+    machine code copied in first, or not), and which kernels the main job's first ticks then
+    compiled themselves."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
-    built = subprocess.run([sys.executable, "-c", "from runtime.sim.kernels.prebuild import prebuild; "
-                            "print(prebuild())"], cwd=ROOT, env=env, capture_output=True, text=True,
-                           timeout=600)
+    code = (f"from runtime.sim.kernels import shipped; shipped.enabled = {use_shipped}; "
+            "from runtime.sim.kernels.prebuild import prebuild; print(prebuild())")
+    built = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
+                           text=True, timeout=600)
     assert built.returncode == 0, built.stderr
-    assert int(built.stdout) == len(pb.read_manifest())  # all missing from an empty cache
     assert built.stderr == ""  # the helpers exit quietly
     run = subprocess.run([sys.executable, "-c", PROBE], cwd=ROOT, env=env, capture_output=True,
                          text=True, timeout=600)
     assert run.returncode == 0, run.stderr
-    assert run.stdout.strip() == "", f"compiled at the first ticks, not listed: {run.stdout.strip()}"
+    return int(built.stdout), run.stdout.strip()
+
+
+@pytest.mark.slow  # compiles every listed kernel with an empty cache: ~20 s on 2 cores
+def test_after_the_prebuild_the_main_jobs_first_ticks_compile_nothing(tmp_path):
+    missing, compiled = _prebuild_then_probe(tmp_path, use_shipped=False)
+    assert missing == len(pb.read_manifest())  # all missing from an empty cache
+    assert compiled == "", f"compiled at the first ticks, not listed: {compiled}"
+
+
+def test_with_the_shipped_machine_code_a_fresh_cache_compiles_nothing_before_or_at_the_first_ticks(tmp_path):
+    if not shipped.fits():
+        pytest.skip(f"the shipped machine code is not for this machine ({shipped.made_for()})")
+    missing, compiled = _prebuild_then_probe(tmp_path, use_shipped=True)
+    assert missing == 0, "the shipped machine code is not that of the kernels: run benchmarks/record_prebuild.py"
+    assert compiled == "", f"compiled at the first ticks: {compiled}"
+
+
+def test_the_shipped_machine_code_is_that_of_every_listed_kernel_as_its_source_stands():
+    """Fails after a kernel's source changes until `NUMBA_CACHE_DIR=$(mktemp -d) python
+    benchmarks/record_prebuild.py` writes its machine code anew."""
+    if not shipped.fits():
+        pytest.skip(f"the shipped machine code is not for this machine ({shipped.made_for()})")
+    found = pb.dispatchers()
+    stale = [kernel for kernel, _, sig in pb.read_manifest() if not shipped.holds(found[kernel], sig)]
+    assert stale == [], (f"shipped machine code missing or out of date for {sorted(set(stale))}: "
+                         "run NUMBA_CACHE_DIR=$(mktemp -d) python benchmarks/record_prebuild.py")
+
+
+def test_a_kernel_whose_cache_here_is_fresh_keeps_it_and_one_without_gets_the_shipped_files(tmp_path, monkeypatch):
+    target = pb.dispatchers()["runtime.sim.kernels.segments:seg_count"]
+    here, folder, base = shipped._index(target)
+    monkeypatch.setattr(shipped, "_index", lambda d: (here, tmp_path, base))
+    monkeypatch.setattr(here, "_load_index", lambda: {})  # nothing fresh here
+    assert shipped.seed([target]) == 1
+    names = {p.name for p in tmp_path.iterdir()}
+    assert f"{base}.nbi" in names and any(n.endswith(".nbc") for n in names)
+    assert not any(n.endswith(".tmp") for n in names)
+    monkeypatch.setattr(here, "_load_index", lambda: {"key": "data"})  # fresh here: left alone
+    assert shipped.seed([target]) == 0
+    monkeypatch.setattr(shipped, "enabled", False)
+    monkeypatch.setattr(here, "_load_index", lambda: {})
+    assert shipped.seed([target]) == 0
+
+
+def test_the_runtime_has_numba_compile_for_a_generic_cpu():
+    from numba.core.registry import cpu_target
+
+    if os.environ.get("NUMBA_CPU_NAME", "generic") != "generic":
+        pytest.skip("NUMBA_CPU_NAME set by the user")
+    assert cpu_target.target_context.codegen().magic_tuple()[1] == shipped.GENERIC

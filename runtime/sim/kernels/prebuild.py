@@ -31,6 +31,8 @@ from pathlib import Path
 
 from numba import types as nt
 
+from runtime.sim.kernels import shipped
+
 MANIFEST = Path(__file__).with_name("prebuild.txt")
 MODULES = ("runtime.sim.kernels.geometry", "runtime.sim.kernels.light", "runtime.sim.kernels.messages",
            "runtime.sim.kernels.navigation", "runtime.sim.kernels.pairs", "runtime.sim.kernels.proximity",
@@ -234,6 +236,7 @@ def begin(processes: int | None = None, skip=()) -> int:
         return 0
     _considered.update(todo)
     found = dispatchers()
+    shipped.seed(found[entries[i][0]] for i in todo if entries[i][0] in found)
     cold = [entries[i] for i in todo if entries[i][0] in found and not _cached(found[entries[i][0]], entries[i][2])]
     if not cold:
         return 0
