@@ -89,6 +89,21 @@ def _copy(source: Path, target: Path) -> None:
     os.replace(temporary, target)
 
 
+def _caches(dispatchers):
+    """numba's cache here of each distinct one of ``dispatchers`` that has one (:func:`_index`)."""
+    for dispatcher in {id(d): d for d in dispatchers}.values():
+        found = _index(dispatcher)
+        if found is not None:
+            yield found
+
+
+def _copy_kernel(overloads: dict, base: str, source: Path, target: Path) -> None:
+    """A kernel's files from folder to folder: the data files its index names, then the index."""
+    for name in sorted(set(overloads.values())):
+        _copy(source / name, target / name)
+    _copy(source / f"{base}.nbi", target / f"{base}.nbi")
+
+
 def seed(dispatchers) -> int:
     """Copy the shipped files of each of ``dispatchers`` (numba's) into numba's cache here,
     where that has no fresh index for it; returns how many kernels it seeded. A kernel whose
@@ -97,20 +112,14 @@ def seed(dispatchers) -> int:
     if not enabled or not SHIPPED.is_dir():
         return 0
     seeded = 0
-    for dispatcher in {id(d): d for d in dispatchers}.values():
-        found = _index(dispatcher)
-        if found is None:
-            continue
-        here, folder, base = found
+    for here, folder, base in _caches(dispatchers):
         try:
             if here._load_index():  # numba's cache here holds this kernel, fresh
                 continue
             overloads = _shipped_overloads(base, here._source_stamp)
             if not overloads:
                 continue
-            for name in sorted(set(overloads.values())):  # the data first, the index last
-                _copy(SHIPPED / name, folder / name)
-            _copy(SHIPPED / f"{base}.nbi", folder / f"{base}.nbi")
+            _copy_kernel(overloads, base, SHIPPED, folder)
         except (OSError, ValueError, EOFError):  # a folder we may not write, a torn file: compile
             continue
         seeded += 1
@@ -131,18 +140,11 @@ def write(dispatchers) -> int:
         shutil.rmtree(SHIPPED)
     SHIPPED.mkdir()
     written = 0
-    for dispatcher in {id(d): d for d in dispatchers}.values():
-        found = _index(dispatcher)
-        if found is None:
-            continue
-        here, folder, base = found
+    for here, folder, base in _caches(dispatchers):
         overloads = here._load_index()
-        if not overloads:  # never compiled in the recorder's runs
-            continue
-        for name in sorted(set(overloads.values())):
-            shutil.copyfile(folder / name, SHIPPED / name)
-        shutil.copyfile(folder / f"{base}.nbi", SHIPPED / f"{base}.nbi")
-        written += 1
+        if overloads:  # compiled in the recorder's runs
+            _copy_kernel(overloads, base, folder, SHIPPED)
+            written += 1
     MADE.write_text(made_for() + "\n")
     return written
 
