@@ -1,6 +1,7 @@
 """How much task allocation could save at best, per pair of a stored sweep (issue 20, item 1).
 
     python benchmarks/allocation_bound.py [STORE] [--founder LABEL] [--arenas A,B] [--limit N] [--pairs]
+                                          [--baseline NAME] [--treatment NAME]
 
 Paired trials run the two controllers on the same seed, and the controller with task
 allocation is the other one plus states and transitions that a robot enters only once the goal
@@ -15,7 +16,9 @@ arena and over the arenas: the find tick, the formation ticks, how often allocat
 path sooner, and the resource reduction as Table III defines it (``1 - median active
 robot-seconds with / without``, formed trials) beside the largest it could be (the same with
 ``robots × find × 0.1 s`` for the numerator). The store's trials must be of the controllers on
-disk (their sha256 is checked).
+disk (every trial's sha256 is checked), without failures (a failed robot is not active: the
+bound would not hold). ``--baseline`` and ``--treatment`` name the two controllers (their
+behaviour names; default the paper's two).
 """
 
 from __future__ import annotations
@@ -37,14 +40,14 @@ from runtime.experiments.plan import _sources_digest, behavior_sources  # noqa: 
 WITHOUT, WITH = "subgoal", "subgoal_task_allocation"
 
 
-def pairs(store: Path):
+def pairs(store: Path, without: str = WITHOUT, with_: str = WITH):
     conn = sqlite3.connect(store)
     conn.row_factory = sqlite3.Row
     rows = [dict(r) for r in conn.execute("SELECT * FROM trials")]
     by_cell: dict[tuple, dict] = {}
     for r in rows:
         by_cell.setdefault((r["arena_name"], r["robots"], r["trial"]), {})[r["behavior_name"]] = r
-    return [(cell, d[WITHOUT], d[WITH]) for cell, d in sorted(by_cell.items()) if WITHOUT in d and WITH in d]
+    return [(cell, d[without], d[with_]) for cell, d in sorted(by_cell.items()) if without in d and with_ in d]
 
 
 def find_tick(trial: dict, label: str) -> int | None:
@@ -69,20 +72,31 @@ def main(argv=None) -> int:
     p.add_argument("--limit", type=int, default=None, help="only the first N pairs")
     p.add_argument("--pairs", action="store_true", help="also print each pair (JSON lines)")
     p.add_argument("--arenas", default=None, help="only these arenas (comma-separated names)")
+    p.add_argument("--baseline", default=WITHOUT, help="the controller without allocation (its name)")
+    p.add_argument("--treatment", default=WITH, help="the controller with allocation (its name)")
     args = p.parse_args(argv)
-    found = pairs(Path(args.store))
+    if not Path(args.store).is_file():
+        sys.exit(f"{args.store}: no such store (run the sweep first, see docs/experiments.md)")
+    found = pairs(Path(args.store), args.baseline, args.treatment)
+    if not found:
+        sys.exit(f"{args.store}: no pair of trials of {args.baseline} and {args.treatment}")
     if args.arenas:
         found = [pair for pair in found if pair[0][0] in args.arenas.split(",")]
     found = found[: args.limit]
-    for _, a, b in found[:1]:
+    digests: dict[str, str] = {}
+    for _, a, b in found:
         for trial in (a, b):
-            _, shas = behavior_sources(ROOT / trial["behavior"])
-            if _sources_digest(shas) != trial["behavior_sha256"]:
-                sys.exit(f"{trial['behavior']} differs from the controller the store's trials ran")
+            if trial["behavior"] not in digests:
+                digests[trial["behavior"]] = _sources_digest(behavior_sources(ROOT / trial["behavior"])[1])
+            if digests[trial["behavior"]] != trial["behavior_sha256"]:
+                sys.exit(f"{trial['behavior']} differs from the controller the store's trial "
+                         f"{trial['arena_name']} #{trial['trial']} ran")
+            if json.loads(trial.get("failures_json") or "null"):
+                sys.exit(f"{args.store}: its trials fail robots, and the bound assumes every robot alive")
     per_arena: dict[str, list] = {}
     for (arena, robots, t), without, with_ in found:
         find = find_tick(with_, args.founder)
-        spent = robots * (find or 0) * 0.1  # every alive robot active up to the find (no failures here)
+        spent = robots * (find or 0) * 0.1  # every robot active up to the find (no failures: checked)
         row = {"arena": arena, "trial": t, "seed": with_["seed"], "find": find,
                "formed_without": without["formation_tick"], "formed_with": with_["formation_tick"],
                "active_without": without["active_robot_seconds"] if without["formed"] else None,
@@ -110,15 +124,19 @@ def main(argv=None) -> int:
         base = [r["active_without"] for r in rows if r["active_without"] is not None]
         with_ = [r["active_with"] for r in rows if r["active_with"] is not None]
         spent = [r["spent_before_find"] for r in rows if r["find"] is not None]
+        reduction = bound = "–"  # no formed trial of one of them, or no find: undefined
         if base and with_ and spent:
             reductions.append(1 - statistics.median(with_) / statistics.median(base))
             bounds.append(1 - statistics.median(spent) / statistics.median(base))
+            reduction, bound = f"{100 * reductions[-1]:.1f}", f"{100 * bounds[-1]:.1f}"
         print(f"| {arena} | {len(rows)} | {median(rows, 'find')} | {median(rows, 'formed_without')} | "
               f"{median(rows, 'formed_with')} | {sooner}/{len(both)} | {median(lead, 'lead')} | "
-              f"{100 * reductions[-1]:.1f} | {100 * bounds[-1]:.1f} |")
-    print(f"\nOver the arenas ({len(every)} pairs): mean resource reduction "
-          f"{100 * statistics.mean(reductions):.1f}%, the largest it could be "
-          f"{100 * statistics.mean(bounds):.1f}% (means over the arenas, as Table III's).")
+              f"{reduction} | {bound} |")
+    if reductions:
+        print(f"\nOver the arenas ({len(every)} pairs): mean resource reduction "
+              f"{100 * statistics.mean(reductions):.1f}%, the largest it could be "
+              f"{100 * statistics.mean(bounds):.1f}% (means over the {len(reductions)} arenas where "
+              f"both formed, as Table III's).")
     return 0
 
 

@@ -545,21 +545,29 @@ def test_the_allocation_bound_reads_the_stored_first_find_and_computes_table_iii
             "formation_tick", "path_json", "active_robot_seconds", "engaged_robots", "state_counts_json",
             "transition_counts_json", "wall_seconds", "version", "finished", "first_fired_json"]
     # (arena, active without, active with, find tick with, formed without, formed with)
+    # open3: allocation formed no path, so its reduction is undefined and the means leave it out
     for arena, base, treated, find, formed_sg, formed_ta in [("open1", 1000.0, 400.0, 200, 900, 800),
-                                                              ("open2", 2000.0, 1500.0, 500, 1000, 1200)]:
+                                                              ("open2", 2000.0, 1500.0, 500, 1000, 1200),
+                                                              ("open3", 1500.0, 3000.0, 300, 1000, None)]:
         for name, active, formed, first in [(bound.WITHOUT, base, formed_sg, None),
                                             (bound.WITH, treated, formed_ta, find)]:
             path = f"behaviors/{name}.fsm"
             sha = _sources_digest(behavior_sources(REPO / path)[1])
             conn.execute(f"INSERT INTO trials ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})",
                          [f"{arena}-{name}", 1, path, name, sha, arena, arena, "a", 10, 0, 7, 30000, "{}",
-                          formed + 100, 1, formed, "[]", active, 5, "{}", "{}", 1.0, "v", "t",
-                          json.dumps({"j": first})])
+                          (formed or 29900) + 100, formed is not None, formed, "[]", active, 5, "{}", "{}",
+                          1.0, "v", "t", json.dumps({"j": first})])
     conn.commit()
-    conn.close()
     assert bound.main([str(tmp_path / "trials.sqlite")]) == 0
     out = capsys.readouterr().out
+    assert "| open3 | 1 | 300 | 1000 | – | 0/0 | – | – | – |" in out
     # open1: 1 - 400/1000 = 60%, at best 1 - 10*200*0.1/1000 = 80%; open2: 25%, 75%; sooner 1/1, 0/1
     assert "| open1 | 1 | 200 | 900 | 800 | 1/1 | 700 | 60.0 | 80.0 |" in out
     assert "| open2 | 1 | 500 | 1000 | 1200 | 0/1 | 500 | 25.0 | 75.0 |" in out
     assert "mean resource reduction 42.5%, the largest it could be 77.5%" in out
+    # a trial of another version of a controller than the one on disk: refused
+    conn.execute("UPDATE trials SET behavior_sha256 = 'old' WHERE arena_name = 'open3' AND formed = 0")
+    conn.commit()
+    conn.close()
+    with pytest.raises(SystemExit, match="differs from the controller the store's trial open3"):
+        bound.main([str(tmp_path / "trials.sqlite")])
