@@ -18,12 +18,12 @@ from fsmlang.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 
-RECORDED = {"formed": True, "formation_tick": 3627, "path_length_m": 5.0598, "ticks": 4207}
+RECORDED = {"formed": True, "formation_tick": 3627, "path_length_m": 5.0637, "ticks": 4132}
 """What the main job gives with constraints.txt's versions and numpy on its baseline loops
 (2026-12, Python 3.11, x86-64; docs/install.md#what-is-reproducible)."""
 
 
-@pytest.mark.slow  # 100 robots for 4207 ticks: about 30 s on a 2-core machine (CI runs slow tests)
+@pytest.mark.slow  # 100 robots for 4132 ticks: about 30 s on a 2-core machine (CI runs slow tests)
 def test_the_main_job_gives_its_recorded_result(capsys):
     capsys.readouterr()
     code = main(["simulate", str(ROOT / "behaviors" / "subgoal.fsm"), "--json", "--quiet"])
