@@ -127,6 +127,17 @@ def table(headers: list[str], rows: list[list]) -> str:
 # --------------------------------------------------------------------------- sections
 
 
+def _cold_run(commands: list[str], argv: list[str], extra: dict | None = None) -> tuple[str, float]:
+    """``fsmlang ARGV`` with empty numba and parser caches (as in a fresh checkout), ``extra``
+    in its environment; its command line appended to ``commands``; its output and wall time."""
+    extra = extra or {}
+    with tempfile.TemporaryDirectory() as cold:
+        env = dict(os.environ, NUMBA_CACHE_DIR=f"{cold}/numba", XDG_CACHE_HOME=f"{cold}/xdg", **extra)
+        commands.append("".join(f"{k}={v} " for k, v in extra.items())
+                        + f"NUMBA_CACHE_DIR=$(mktemp -d) XDG_CACHE_HOME=$(mktemp -d) fsmlang {' '.join(argv)}")
+        return run([fsmlang(), *argv], env)
+
+
 def main_job() -> str:
     """One trial of each shipped controller, as `fsmlang simulate B --json` runs it; the first
     once more with empty kernel and parser caches, as on a fresh machine."""
@@ -140,24 +151,13 @@ def main_job() -> str:
                      s["formation_tick"], _m(s["path_length_m"]), s["ticks"],
                      round(s["active_robot_seconds"]), s["engaged_robots"],
                      f"{s['wall_seconds']:.1f}", f"{wall:.1f}"])
-    with tempfile.TemporaryDirectory() as cold:
-        env = dict(os.environ, NUMBA_CACHE_DIR=f"{cold}/numba", XDG_CACHE_HOME=f"{cold}/xdg")
-        behavior = MAIN_BEHAVIORS[0]
-        commands.append(f"NUMBA_CACHE_DIR=$(mktemp -d) XDG_CACHE_HOME=$(mktemp -d) "
-                        f"fsmlang simulate {behavior} --json")
-        out, wall = run([fsmlang(), "simulate", behavior, "--json"], env)
-        s = json.loads(out)
-    with tempfile.TemporaryDirectory() as cold:  # to the first tick alone (issue 21's cold start)
-        env = dict(os.environ, NUMBA_CACHE_DIR=f"{cold}/numba", XDG_CACHE_HOME=f"{cold}/xdg")
-        commands.append(f"NUMBA_CACHE_DIR=$(mktemp -d) XDG_CACHE_HOME=$(mktemp -d) "
-                        f"fsmlang simulate {behavior} --max-ticks 1 --json")
-        _, first_tick = run([fsmlang(), "simulate", behavior, "--max-ticks", "1", "--json"], env)
-    with tempfile.TemporaryDirectory() as cold:  # the same, compiling every kernel instead
-        env = dict(os.environ, NUMBA_CACHE_DIR=f"{cold}/numba", XDG_CACHE_HOME=f"{cold}/xdg",
-                   FSMLANG_SHIPPED_KERNELS="0")
-        commands.append(f"FSMLANG_SHIPPED_KERNELS=0 NUMBA_CACHE_DIR=$(mktemp -d) XDG_CACHE_HOME=$(mktemp -d) "
-                        f"fsmlang simulate {behavior} --max-ticks 1 --json")
-        _, compiling = run([fsmlang(), "simulate", behavior, "--max-ticks", "1", "--json"], env)
+    behavior = MAIN_BEHAVIORS[0]
+    out, wall = _cold_run(commands, ["simulate", behavior, "--json"])
+    s = json.loads(out)
+    _, first_tick = _cold_run(commands, ["simulate", behavior, "--max-ticks", "1", "--json"])  # issue 21
+    # the same, compiling every kernel instead of loading the shipped machine code
+    _, compiling = _cold_run(commands, ["simulate", behavior, "--max-ticks", "1", "--json"],
+                             {"FSMLANG_SHIPPED_KERNELS": "0"})
     headers = ["behaviour", "arena", "robots", "seed", "formed", "formation tick", "path (m)",
                "ticks", "active robot-s", "engaged robots", "simulation (s)", "whole command (s)"]
     body = table(headers, rows)
@@ -232,7 +232,7 @@ def cpu() -> str:
 
     argv = ["bench", "--robots", "100,1000", "--ticks", "300", "--json"]
     host = ll.get_host_cpu_name()
-    rows, commands = [], []
+    rows = []
     with tempfile.TemporaryDirectory() as host_cache:
         settings = [("generic", {"NUMBA_CPU_NAME": "generic"}),
                     (f"this machine's ({host})", {"NUMBA_CPU_NAME": host, "NUMBA_CACHE_DIR": host_cache})]

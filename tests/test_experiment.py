@@ -571,3 +571,32 @@ def test_the_allocation_bound_reads_the_stored_first_find_and_computes_table_iii
     conn.close()
     with pytest.raises(SystemExit, match="differs from the controller the store's trial open3"):
         bound.main([str(tmp_path / "trials.sqlite")])
+
+
+def test_compare_stores_pairs_two_sweeps_trial_by_trial(tmp_path, capsys):
+    """benchmarks/compare_stores.py: only the trials both stores hold are paired, per controller."""
+    spec = importlib.util.spec_from_file_location("compare_stores", REPO / "benchmarks" / "compare_stores.py")
+    compare = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(compare)
+    cols = ["key", "sweep_id", "behavior", "behavior_name", "behavior_sha256", "arena", "arena_name",
+            "arena_sha256", "robots", "trial", "seed", "max_ticks", "params_json", "ticks", "formed",
+            "formation_tick", "path_intact", "path_json", "active_robot_seconds", "engaged_robots",
+            "state_counts_json", "transition_counts_json", "wall_seconds", "version", "finished"]
+    # (trial, formed at, intact at the end, ticks run) per store; trial 2 only before: unpaired
+    stores = {"before": [(0, 500, 0, 900), (1, None, 0, 3000), (2, 400, 1, 800)],
+              "after": [(0, 500, 1, 700), (1, None, 0, 3000)]}
+    for name, rows in stores.items():
+        conn = connect(tmp_path / f"{name}.sqlite")
+        conn.execute("INSERT INTO sweeps (started, version, spec_json, behaviors_json) VALUES ('t', 'v', '{}', '{}')")
+        for trial, formed, intact, ticks in rows:
+            conn.execute(f"INSERT INTO trials ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})",
+                         [f"k{trial}", 1, "b.fsm", "b", "s", "open1", "open1", "a", 10, trial, 7 + trial, 3000,
+                          "{}", ticks, formed is not None, formed, intact, "[]", 1.0, 1, "{}", "{}", 1.0, "v", "t"])
+        conn.commit()
+        conn.close()
+    assert compare.main([str(tmp_path / "before.sqlite"), str(tmp_path / "after.sqlite"), "--changed"]) == 0
+    out = capsys.readouterr().out
+    assert "2 pairs" in out
+    assert "b: formed 1/2 -> 1/2; intact at the end 0/1 -> 1/1; same formation tick 2/2; ticks run 3900 -> 3700" in out
+    assert "open1 trial 0 seed 7: formed at 500, intact False -> formed at 500, intact True" in out
+    assert "trial 1" not in out

@@ -129,8 +129,7 @@ def _cached(dispatcher, sig) -> bool:
     a call would look up (numba's own cache, read without loading the code)."""
     cache = getattr(dispatcher, "_cache", None)
     try:
-        key = cache._index_key(tuple(sig), dispatcher.targetctx.codegen())
-        return key in cache._cache_file._load_index()
+        return shipped.index_key(dispatcher, sig) in cache._cache_file._load_index()
     except Exception:  # another numba's cache, or none: leave it to the first call, as without us
         return True
 

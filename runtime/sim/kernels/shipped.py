@@ -149,6 +149,12 @@ def write(dispatchers) -> int:
     return written
 
 
+def index_key(dispatcher, sig):
+    """The key numba's cache index files ``dispatcher``'s machine code for the argument types
+    ``sig`` under (the signature, the CPU, the bytecode's hash), as a call looks it up."""
+    return dispatcher._cache._index_key(tuple(sig), dispatcher.targetctx.codegen())
+
+
 def holds(dispatcher, sig) -> bool:
     """Whether the shipped files hold ``dispatcher``'s machine code for the argument types
     ``sig``, for this numba, the kernel's current source and the generic CPU."""
@@ -156,5 +162,5 @@ def holds(dispatcher, sig) -> bool:
     if found is None:
         return False
     here, _, base = found
-    key = dispatcher._cache._index_key(tuple(sig), dispatcher.targetctx.codegen())
+    key = index_key(dispatcher, sig)
     return key[1][1] == GENERIC and key in _shipped_overloads(base, here._source_stamp)
