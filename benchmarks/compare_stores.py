@@ -5,13 +5,16 @@
 The trials both stores hold (the same controller name, arena, swarm size and trial index: the
 same seed in a sweep of one spec) are compared per controller: how many formed, how many formed
 paths were intact at the end, how many formed at the same tick, and the ticks run in all;
-``--changed`` lists the pairs whose formation tick or intactness differ. How a rule was measured
-in docs/paper-controller.md ("Which choices were measured where").
+``--changed`` lists the pairs whose formation tick or intactness differ; ``--fired L`` counts the
+AFTER trials in which transition ``L`` fired (a new rule's label: a trial where it never fired
+ran as before, tick for tick) and lists them. How a rule was measured in
+docs/paper-controller.md ("Which choices were measured where").
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sqlite3
 import sys
 from pathlib import Path
@@ -29,6 +32,7 @@ def main(argv=None) -> int:
     p.add_argument("before")
     p.add_argument("after")
     p.add_argument("--changed", action="store_true", help="list the pairs that differ")
+    p.add_argument("--fired", metavar="LABEL", help="count and list the AFTER trials in which this transition fired")
     args = p.parse_args(argv)
     for store in (args.before, args.after):
         if not Path(store).is_file():
@@ -52,6 +56,15 @@ def main(argv=None) -> int:
                     print(f"    {k[1]} trial {k[3]} seed {x['seed']}: formed at {x['formation_tick']}, "
                           f"intact {bool(x['path_intact'])} -> formed at {y['formation_tick']}, "
                           f"intact {bool(y['path_intact'])}")
+        if args.fired:
+            fired = [k for k in ks if json.loads(b[k]["transition_counts_json"]).get(args.fired, 0)]
+            print(f"    {args.fired} fired in {len(fired)}/{len(ks)} trials")
+            for k in fired:
+                x, y = a[k], b[k]
+                times = json.loads(y["transition_counts_json"])[args.fired]
+                print(f"    {k[1]} trial {k[3]} seed {x['seed']}: {times} times; formed at "
+                      f"{x['formation_tick']} -> {y['formation_tick']}, intact {bool(x['path_intact'])} "
+                      f"-> {bool(y['path_intact'])}")
     return 0
 
 

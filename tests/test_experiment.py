@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import fsmlang
@@ -582,16 +583,17 @@ def test_compare_stores_pairs_two_sweeps_trial_by_trial(tmp_path, capsys):
             "arena_sha256", "robots", "trial", "seed", "max_ticks", "params_json", "ticks", "formed",
             "formation_tick", "path_intact", "path_json", "active_robot_seconds", "engaged_robots",
             "state_counts_json", "transition_counts_json", "wall_seconds", "version", "finished"]
-    # (trial, formed at, intact at the end, ticks run) per store; trial 2 only before: unpaired
-    stores = {"before": [(0, 500, 0, 900), (1, None, 0, 3000), (2, 400, 1, 800)],
-              "after": [(0, 500, 1, 700), (1, None, 0, 3000)]}
+    # (trial, formed at, intact at the end, ticks run, transitions fired) per store; trial 2
+    # only before: unpaired
+    stores = {"before": [(0, 500, 0, 900, "{}"), (1, None, 0, 3000, "{}"), (2, 400, 1, 800, "{}")],
+              "after": [(0, 500, 1, 700, '{"a": 4}'), (1, None, 0, 3000, '{"a": 1, "x": 3}')]}
     for name, rows in stores.items():
         conn = connect(tmp_path / f"{name}.sqlite")
         conn.execute("INSERT INTO sweeps (started, version, spec_json, behaviors_json) VALUES ('t', 'v', '{}', '{}')")
-        for trial, formed, intact, ticks in rows:
+        for trial, formed, intact, ticks, fired in rows:
             conn.execute(f"INSERT INTO trials ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})",
                          [f"k{trial}", 1, "b.fsm", "b", "s", "open1", "open1", "a", 10, trial, 7 + trial, 3000,
-                          "{}", ticks, formed is not None, formed, intact, "[]", 1.0, 1, "{}", "{}", 1.0, "v", "t"])
+                          "{}", ticks, formed is not None, formed, intact, "[]", 1.0, 1, "{}", fired, 1.0, "v", "t"])
         conn.commit()
         conn.close()
     assert compare.main([str(tmp_path / "before.sqlite"), str(tmp_path / "after.sqlite"), "--changed"]) == 0
@@ -600,3 +602,22 @@ def test_compare_stores_pairs_two_sweeps_trial_by_trial(tmp_path, capsys):
     assert "b: formed 1/2 -> 1/2; intact at the end 0/1 -> 1/1; same formation tick 2/2; ticks run 3900 -> 3700" in out
     assert "open1 trial 0 seed 7: formed at 500, intact False -> formed at 500, intact True" in out
     assert "trial 1" not in out
+    assert compare.main([str(tmp_path / "before.sqlite"), str(tmp_path / "after.sqlite"), "--fired", "x"]) == 0
+    out = capsys.readouterr().out
+    assert "x fired in 1/2 trials" in out
+    assert "open1 trial 1 seed 8: 3 times; formed at None -> None, intact False -> False" in out
+    assert "trial 0" not in out
+
+
+def test_spells_are_the_runs_of_frames_in_a_state_per_robot():
+    """benchmarks/spells.py: a robot's consecutive frames in the state, each run one spell."""
+    spec = importlib.util.spec_from_file_location("spells", REPO / "benchmarks" / "spells.py")
+    spells = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(spells)
+    inside = np.array([[1, 0, 1],
+                       [1, 0, 0],
+                       [0, 0, 1],
+                       [1, 1, 1]], dtype=bool)  # frames x robots
+    # robot 0: 2 frames, then 1 still going; robot 1: 1 at the end; robot 2: 1, then 2
+    assert spells.spells(inside, 5.0).tolist() == [10.0, 5.0, 5.0, 5.0, 10.0]
+    assert spells.spells(np.zeros((3, 2), dtype=bool), 5.0).size == 0

@@ -10,7 +10,7 @@ import runtime
 from fsmlang import palette
 from fsmlang.builder import load
 from runtime.sim import primitives
-from runtime.sim.arena import load_arena
+from runtime.sim.arena import arena_from_dict, load_arena
 from runtime.sim.config import WorldConfig
 from runtime.sim.interpreter import Program
 from runtime.sim.simulate import simulate
@@ -31,7 +31,8 @@ def _swarm(behavior, n, seed, params=None, positions=None, headings=None, arena=
     percepts of tick 0), stepped by hand as ``runtime.sim.simulate`` does."""
     program = Program(load(behavior).graph, params)
     config = replace(config or WorldConfig(), rab_bytes=program.message_size)  # as simulate() does
-    world = World(load_arena(arena), n, seed=seed, positions=positions, headings=headings, config=config)
+    arena = arena_from_dict(arena) if isinstance(arena, dict) else load_arena(arena)
+    world = World(arena, n, seed=seed, positions=positions, headings=headings, config=config)
     ctx = primitives.Context(percepts=None, tick=0, seed=seed, n=n, config=world.config)
     run = program.start(n, seed, ctx)
     return program, world, run, world.sense(np.full(n, palette.OFF), run.payload())
@@ -248,6 +249,61 @@ def test_the_nest_end_of_a_formed_path_pushed_out_of_the_nests_sight_walks_back_
     to_nest = np.hypot(*(c.world.position[5] - nest))
     assert 0.8 < to_nest <= 0.96  # back within the camera's range, by link_margin, and still
     assert np.hypot(*(c.world.position[5] - c.world.position[4])) < 0.95  # its link held
+
+
+def _seek_from(c, robot, anchor):
+    """Make ``robot`` a seeker (an unplaced subgoal) that has just joined the chain at ``anchor``."""
+    run = c.run
+    run.state[robot] = c.program.state_index["Subgoal"]
+    run.entered_tick[robot] = run.tick
+    run.vars["placed"][robot] = False
+    run.vars["anchor_id"][robot] = run.fields["anchor"][robot] = anchor
+    run.vars["anchor_at"][robot] = run.tick * 0.1
+    run.vars["my_hops"][robot] = run.fields["hops"][robot] = run.vars["my_hops"][anchor] + 1
+    run.vars["dead_ends"][robot] = 0
+    _rewrote(run, "hops", "anchor")
+
+
+# open1 with a cup open toward the goal, 0.6 m wide and 0.55 m deep inside: a seeker in it
+# cannot get 70 cm from a subgoal at its mouth.
+CUP = {"name": "cup", "description": "open1 with a dead end", "size": [8.0, 4.0], "goal": [6.2, 2.0],
+       "nest": {"rect": [0.2, 0.5, 2.2, 3.5]}, "light": {"position": [1.2, 2.0], "intensity": 3.0},
+       "obstacle": [{"rect": [4.15, 1.6, 4.25, 2.4]}, {"rect": [4.15, 1.6, 4.8, 1.7]},
+                    {"rect": [4.15, 2.3, 4.8, 2.4]}]}
+
+
+def test_a_chain_backs_off_a_dead_end_one_subgoal_for_every_two_seekers_that_found_no_place():
+    # A chain of two subgoals from the goal to the cup's mouth (robot 1 its nest end); robots 2
+    # and 3 in the cup, 3 resting until it is made a seeker in its turn. Seekers give up after 20 s.
+    positions = [GOAL - [0.65, 0.0], np.array([4.9, 2.0]), np.array([4.5, 1.9]), np.array([4.5, 2.1])]
+    c = Chain(positions, chain=2, arena=CUP, params={"seek_patience": 20.0})
+    c.run.vars["turn"][1] = 1
+    c.run.state[3] = c.program.state_index["Resting"]
+    c.run.vars["rest_for"][3] = 1e5
+    _seek_from(c, 2, anchor=1)
+    for _ in range(600):
+        c.step()
+        if c.states()[2] != "Subgoal":
+            break
+    assert c.states()[2] == "Recovery" and c.run.fields["dead_end"][2], c.states()  # gave up, says so
+    assert not c.run.vars["placed"][2] and c.run.tick >= 200  # after its patience, placed nowhere
+    assert c.run.transition_counts[c.labels["x"]] == 1
+    c.step(30)
+    # its anchor heard it, once: the next seeker rounds the other side; it is the nest end still
+    assert c.run.vars["dead_ends"][1] == 1 and c.run.vars["turn"][1] == -1
+    assert c.states()[1] == "Subgoal" and c.run.fields["tail"][1]
+    c.world.fail([2])  # out of the way (silent)
+    _seek_from(c, 3, anchor=1)
+    for _ in range(600):
+        c.step()
+        if c.states()[1] != "Subgoal":
+            break
+    states = c.states()
+    assert states[3] == "Recovery" and states[1] == "Recovery", states  # robot 1 gives up too
+    assert c.run.fields["dead_end"][1] and c.run.fields["hops"][1] == 0
+    c.step(15)
+    assert c.run.vars["dead_ends"][0] == 1  # heard by its own anchor
+    assert c.states()[0] == "Subgoal" and c.run.fields["tail"][0]  # robot 0 is the nest end again
 
 
 def test_a_robot_resting_near_the_nest_end_of_a_broken_path_is_recruited_to_close_the_gap():
