@@ -57,12 +57,12 @@ def main(argv=None) -> int:
                           f"intact {bool(x['path_intact'])} -> formed at {y['formation_tick']}, "
                           f"intact {bool(y['path_intact'])}")
         if args.fired:
-            fired = [k for k in ks if json.loads(b[k]["transition_counts_json"]).get(args.fired, 0)]
+            times = {k: json.loads(b[k]["transition_counts_json"]).get(args.fired, 0) for k in ks}
+            fired = [k for k in ks if times[k]]
             print(f"    {args.fired} fired in {len(fired)}/{len(ks)} trials")
             for k in fired:
                 x, y = a[k], b[k]
-                times = json.loads(y["transition_counts_json"])[args.fired]
-                print(f"    {k[1]} trial {k[3]} seed {x['seed']}: {times} times; formed at "
+                print(f"    {k[1]} trial {k[3]} seed {x['seed']}: {times[k]} times; formed at "
                       f"{x['formation_tick']} -> {y['formation_tick']}, intact {bool(x['path_intact'])} "
                       f"-> {bool(y['path_intact'])}")
     return 0

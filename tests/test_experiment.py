@@ -532,13 +532,19 @@ def _gone(pid: int) -> bool:
         return False
 
 
+def _benchmark(name: str):
+    """The script ``benchmarks/NAME.py`` as a module."""
+    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def test_the_allocation_bound_reads_the_stored_first_find_and_computes_table_iiis_reduction(tmp_path, capsys):
     """benchmarks/allocation_bound.py on a store of two pairs whose trials carry `first_fired`:
     no trial is rerun, and the reduction and its bound are Table III's (1 - median active
     robot-seconds with / without), the bound with robots x find tick x 0.1 s for the numerator."""
-    spec = importlib.util.spec_from_file_location("allocation_bound", REPO / "benchmarks" / "allocation_bound.py")
-    bound = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bound)
+    bound = _benchmark("allocation_bound")
     conn = connect(tmp_path / "trials.sqlite")
     conn.execute("INSERT INTO sweeps (started, version, spec_json, behaviors_json) VALUES ('t', 'v', '{}', '{}')")
     cols = ["key", "sweep_id", "behavior", "behavior_name", "behavior_sha256", "arena", "arena_name",
@@ -576,9 +582,7 @@ def test_the_allocation_bound_reads_the_stored_first_find_and_computes_table_iii
 
 def test_compare_stores_pairs_two_sweeps_trial_by_trial(tmp_path, capsys):
     """benchmarks/compare_stores.py: only the trials both stores hold are paired, per controller."""
-    spec = importlib.util.spec_from_file_location("compare_stores", REPO / "benchmarks" / "compare_stores.py")
-    compare = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(compare)
+    compare = _benchmark("compare_stores")
     cols = ["key", "sweep_id", "behavior", "behavior_name", "behavior_sha256", "arena", "arena_name",
             "arena_sha256", "robots", "trial", "seed", "max_ticks", "params_json", "ticks", "formed",
             "formation_tick", "path_intact", "path_json", "active_robot_seconds", "engaged_robots",
@@ -611,9 +615,7 @@ def test_compare_stores_pairs_two_sweeps_trial_by_trial(tmp_path, capsys):
 
 def test_spells_are_the_runs_of_frames_in_a_state_per_robot():
     """benchmarks/spells.py: a robot's consecutive frames in the state, each run one spell."""
-    spec = importlib.util.spec_from_file_location("spells", REPO / "benchmarks" / "spells.py")
-    spells = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(spells)
+    spells = _benchmark("spells")
     inside = np.array([[1, 0, 1],
                        [1, 0, 0],
                        [0, 0, 1],
