@@ -4,6 +4,7 @@ markers. Other sections are left as they are.
 
     python benchmarks/results.py                  # the quick sections: main, arenas, check, bench
     python benchmarks/results.py main bench       # only these
+    python benchmarks/results.py profile          # the main job's step, part by part
     python benchmarks/results.py table3 faults    # the sweeps: 240, 80 and 80 trials, long
     python benchmarks/results.py success100       # 160 trials at 100 robots, long
     python benchmarks/results.py allocation       # its pairs rerun to the first find, long
@@ -46,6 +47,7 @@ TITLES = {
     "arenas": "Arenas: A* and geodesic lengths",
     "check": "`fsmlang check` on a large controller",
     "bench": "Simulator throughput",
+    "profile": "Where a controller's time goes",
     "cpu": "Kernels for a generic CPU or for this one",
     "table3": "The paper's Table III",
     "success100": "Success at 100 robots: 10 trials per arena",
@@ -195,6 +197,19 @@ def arenas() -> str:
 def check() -> str:
     out, _ = run([sys.executable, "benchmarks/check_bench.py"])
     return section(["python benchmarks/check_bench.py"], "```\n" + out.strip() + "\n```")
+
+
+def profile() -> str:
+    """Where the interpreter's time goes in the main job, part by part of the control step."""
+    commands, blocks = [], []
+    for behavior in MAIN_BEHAVIORS:
+        argv = ["benchmarks/controller_profile.py", behavior, "--ticks", "30000", "--top", "15"]
+        out, _ = run([sys.executable, *argv])
+        commands.append(" ".join(["python", *argv]))
+        blocks.append("```\n" + out.strip() + "\n```")
+    note = ("The main job's trials (open1, 100 robots, seed 1, to the tick they stop), the clock "
+            "read around each compiled part: see [performance.md](performance.md#where-the-time-goes).")
+    return section(commands, "\n\n".join(blocks), note)
 
 
 def steady(row: dict) -> str:
@@ -360,7 +375,7 @@ def _figure(v) -> str:
     return "–" if v is None else f"{v:.3f}" if isinstance(v, float) and not float(v).is_integer() else f"{v:g}"
 
 
-SECTIONS = {"main": main_job, "arenas": arenas, "check": check, "bench": bench, "cpu": cpu,
+SECTIONS = {"main": main_job, "arenas": arenas, "check": check, "bench": bench, "profile": profile, "cpu": cpu,
             "table3": table3, "success100": success100, "allocation": allocation, "faults": faults,
             "library": library}
 

@@ -31,7 +31,8 @@ from runtime.experiments.plan import Plan, _sources_digest, behavior_sources, ma
 from runtime.experiments.spec import DEFAULT_ARENAS, ExperimentError, load_spec
 from runtime.experiments.store import SCHEMA, connect
 from runtime.experiments.sweep import run_sweep
-from runtime.sim.arena import arena_names
+from runtime.sim import simulate as sim
+from runtime.sim.arena import arena_names, load_arena
 
 REPO = Path(__file__).resolve().parent.parent
 SUBGOAL = str(REPO / "behaviors" / "subgoal.fsm")
@@ -623,3 +624,25 @@ def test_spells_are_the_runs_of_frames_in_a_state_per_robot():
     # robot 0: 2 frames, then 1 still going; robot 1: 1 at the end; robot 2: 1, then 2
     assert spells.spells(inside, 5.0).tolist() == [10.0, 5.0, 5.0, 5.0, 10.0]
     assert spells.spells(np.zeros((3, 2), dtype=bool), 5.0).size == 0
+
+
+def test_the_controller_profile_times_every_part_of_the_step_and_leaves_the_run_as_it_was():
+    """benchmarks/controller_profile.py: the parts it lists are the states' guards, hooks, LEDs
+    and motions and `every tick`, they add up to no more than the steps, and the trial is the
+    one `simulate` runs without the clock (the same final states and transitions)."""
+    profiler = _benchmark("controller_profile")
+    graph = fsmlang.load(REPO / "behaviors" / "subgoal.fsm")
+    arena = load_arena("open1")
+    result, clock, step_seconds = profiler.profile(graph, arena, 20, seed=3, ticks=60)
+    plain = sim.simulate(graph, arena, 20, seed=3, max_ticks=60)
+    assert result.ticks == plain.ticks == 60
+    assert result.final_states.tolist() == plain.final_states.tolist()
+    assert result.transition_counts.tolist() == plain.transition_counts.tolist()
+    assert {"every tick", "Exploring: move", "Exploring: guard b", "Exploring: on tick"} <= set(clock.seconds)
+    assert clock.calls["every tick"] == 60
+    assert 0 < sum(clock.seconds.values()) <= step_seconds
+    text = profiler.report(result, clock, step_seconds, top=3)
+    assert "subgoal @ open1, 20 robots, seed 3: 60 ticks" in text
+    assert "more parts)" in text and "rest of the step" in text
+    assert clock.messages > 0 and "messages received: " in text
+    assert sim.Program.__name__ == "Program"  # the clock's Program is gone: later runs are plain
