@@ -376,3 +376,68 @@ def test_overflow_and_nan_in_a_controllers_arithmetic_are_values_not_warnings():
             run.finished(ALIVE)
     assert np.isinf(run.vars["v"]).all() and np.isnan(run.vars["w"]).all()
     assert run.transition_counts.tolist() == [0]  # NaN > 0 is false
+
+
+def test_fields_are_decoded_from_each_senders_bytes_as_from_each_messages():
+    """The world's percepts carry the bytes each robot sent: a field decoded once per sender
+    and spread over its messages is the field decoded message by message."""
+    from dataclasses import replace
+
+    prog = program(MESSAGE + "state A initial terminal { led black }")
+    payloads = np.zeros((3, 10), dtype=np.uint8)
+    payloads[:, 0:2] = [[1, 44], [0, 75], [0, 0]]  # explore_time: 300 ticks, 75 ticks, 0
+    payloads[:, 2] = [9, 0, 255]  # level
+    payloads[:, 5:7] = [[0, 7], [255, 255], [1, 0]]  # robot_id: 7, 65535, 256
+    payloads[:, 7] = [1, 0, 1]  # terminate
+    receivers, senders = [0, 0, 1, 2], [1, 2, 0, 2]  # robot 2 hears itself: decoding cares not
+    by_message = quiet(3, messages=[(r, s, 0.5, 0.0, payloads[s].tolist()) for r, s in zip(receivers, senders)])
+    by_sender = replace(by_message, payloads=payloads, _msg_data=None)
+    values = {}
+    for percepts in (by_message, by_sender):
+        run = start(prog, 3)
+        run.step(percepts, ALIVE)
+        values[percepts is by_sender] = {f: run.received(f) for f in ("explore_time", "level", "robot_id", "terminate")}
+    for f, v in values[True].items():
+        assert v.dtype == values[False][f].dtype and np.array_equal(v, values[False][f]), f
+    assert values[True]["explore_time"].tolist() == [7.5, 0.0, 30.0, 0.0]
+    assert values[True]["robot_id"].tolist() == [65535, 256, 7, 256]
+    assert values[True]["terminate"].tolist() == [False, True, True, True]
+
+
+def test_a_right_side_or_branch_that_reads_messages_per_robot_runs_for_the_robots_it_decides():
+    """`or`, `and` and `if ... then ... else` whose other side asks the messages a question
+    that depends on the robot (its `k`) evaluate that side for the undecided robots alone, on
+    their messages alone, and give the values of evaluating it for every robot."""
+    prog = program(MESSAGE + """
+        var k = 0
+        var any_or = false
+        var any_and = false
+        var count = 0
+        every tick {
+          level = id + 1
+          k = if id == 0 then 0 else 2
+          any_or = k == 0 or received.any(level == k)
+          any_and = k > 0 and received.any(level == k + 1)
+          count = if k == 0 then -1 else received.count(where: level == k)
+        }
+        state A initial terminal { led black }
+    """)
+    run = start(prog, 4)
+    # robot 0 hears 1 (level 2); robot 1 hears 0 and 2 (levels 1, 3); robot 2 hears 1 (level 2);
+    # robot 3 hears 0 and 1 (levels 1, 2)
+    msgs = [(0, 1, 0.5, 0.0, [0, 0, 2]), (1, 0, 0.4, 0.0, [0, 0, 1]), (1, 2, 0.5, 0.0, [0, 0, 3]),
+            (2, 1, 0.5, 0.0, [0, 0, 2]), (3, 0, 0.3, 0.0, [0, 0, 1]), (3, 1, 0.6, 0.0, [0, 0, 2])]
+    rows_seen = []
+    over_rows = run.over_rows
+
+    def counting(fn, kind, rows, text, reads):
+        rows_seen.append(rows.stop - rows.start if isinstance(rows, slice) else len(rows))
+        return over_rows(fn, kind, rows, text, reads)
+
+    run.over_rows = counting
+    run.step(quiet(4, messages=msgs), np.ones(4, bool))
+    assert run.vars["any_or"].tolist() == [True, False, True, True]
+    assert run.vars["any_and"].tolist() == [False, True, False, False]
+    assert run.vars["count"].tolist() == [-1, 0, 1, 1]
+    # robot 0 is decided by `k == 0` (or) and `k > 0` (and, if): its one message is never read
+    assert rows_seen and max(rows_seen) < len(msgs) and all(n == len(msgs) - 1 for n in rows_seen)

@@ -374,9 +374,18 @@ class Program:
             branch = self._target if e.type == "target" else self._expr
             c, a, b = self._expr(e.condition, message), branch(e.then, message), branch(e.otherwise, message)
             vector = _is_vector(e.type)
+            # Each branch only for the robots that take it, where that saves reading messages
+            # (see _lazy): the same values, over fewer message rows.
+            lazy = not message and not vector and e.type != "target" and _lazy(e.then, e.otherwise)
 
             def choose(run, sel):
                 cv = np.asarray(c(run, sel))
+                if lazy and cv.dtype == np.bool_ and cv.shape == sel.shape:
+                    then, otherwise = a(run, sel[cv]), b(run, sel[~cv])
+                    out = np.empty(cv.shape, dtype=np.result_type(then, otherwise))
+                    out[cv] = then
+                    out[~cv] = otherwise
+                    return out
                 return np.where(cv[:, None] if vector and cv.ndim else cv, a(run, sel), b(run, sel))
 
             return choose
@@ -432,7 +441,10 @@ class Program:
             # The right side is skipped where the left side decides every robot: it could not
             # change the value, and evaluating it has no effect (the primitives a boolean can
             # hold keep no state; random draws are keyed by tick and robot, not drawn in turn).
+            # Where it reads messages per robot (see _lazy) it is evaluated for the undecided
+            # robots alone: the same values, over fewer message rows.
             decisive = e.op == "or"
+            lazy = not message and _lazy(e.right)
 
             def logical(run, sel):
                 a = left(run, sel)
@@ -440,6 +452,11 @@ class Program:
                     held = np.count_nonzero(a)  # cheaper than any() / all() on small arrays
                     if held == (a.size if decisive else 0):
                         return (np.ones if decisive else np.zeros)(a.shape, dtype=bool)
+                    if lazy and a.shape == sel.shape:
+                        undecided = ~a if decisive else a
+                        out = a.copy()
+                        out[undecided] = op(a[undecided], right(run, sel[undecided]))
+                        return out
                 return op(a, right(run, sel))
 
             return logical
@@ -622,6 +639,28 @@ def _modulo(a, b):
         return np.mod(a, b)
 
 
+def _decoded(f, column: np.ndarray, next_column: np.ndarray | None) -> np.ndarray:
+    """A message field's values (SI units) from its byte ``column`` (and the next one, for u16)."""
+    if f.encoding == "flag":
+        return (column if f.bit is None else column & (1 << f.bit)) != 0
+    if f.encoding == "u16":
+        return (column * 256.0 + next_column) * f.scale
+    return column * f.scale
+
+
+def _lazy(*branches) -> bool:
+    """Whether evaluating these expressions for fewer robots saves work: one of them asks a
+    question of the messages that depends on the robot asking (a predicate reading its
+    variables: evaluated on those robots' message rows alone, see Program._call), and none
+    calls a primitive of its own call site (random draws, state kept between ticks), which
+    must see every robot it saw before."""
+    calls = [x for e in branches for x in walk(e) if isinstance(x, m.Call)]
+    if any(catalogue.PRIMITIVES[x.name].per_site for x in calls):
+        return False
+    return any(_reads(x) and any(a.type in ("pred", "per_message") for a in catalogue.PRIMITIVES[x.name].args)
+               for x in calls)
+
+
 def _static(e) -> bool:
     """Whether ``e`` is known before the run starts: constants and parameters only."""
     if isinstance(e, m.Const):
@@ -796,18 +835,20 @@ class Run:
         return every[sel]
 
     def received(self, name: str) -> np.ndarray:
-        """A field's value in every message received this tick (SI units)."""
-        if name not in self._received:
-            f = self.program.fields[name]
-            byte = self.percepts.msg_byte
-            column = byte(f.offset)
-            if f.encoding == "flag":
-                self._received[name] = (column if f.bit is None else column & (1 << f.bit)) != 0
-            elif f.encoding == "u16":
-                self._received[name] = (column * 256.0 + byte(f.offset + 1)) * f.scale
+        """A field's value in every message received this tick (SI units): decoded once per
+        sender from the bytes it sent, then one value per message (percepts that carry each
+        message's own bytes, as tests build them, are decoded message by message)."""
+        value = self._received.get(name)
+        if value is None:
+            f, p = self.program.fields[name], self.percepts
+            if p.payloads is not None:
+                payloads = p.payloads
+                value = _decoded(f, payloads[:, f.offset], payloads[:, f.offset + 1] if f.encoding == "u16" else None)
+                value = value[p.sender_index]
             else:
-                self._received[name] = column * f.scale
-        return self._received[name]
+                value = _decoded(f, p.msg_byte(f.offset), p.msg_byte(f.offset + 1) if f.encoding == "u16" else None)
+            self._received[name] = value
+        return value
 
     def payload(self) -> np.ndarray:
         """Every robot's message bytes (a fresh array). A field's bytes are encoded again only

@@ -209,6 +209,11 @@ class Percepts:
         return self._msg_data[:, offset]
 
     @cached_property
+    def sender_index(self) -> np.ndarray:
+        """(M,) intp: ``msg_sender`` as numpy indexes with (it casts int32 ones at every use)."""
+        return self.msg_sender.astype(np.intp)
+
+    @cached_property
     def blob_receiver(self) -> np.ndarray:
         """(B,) int32: the receiver of each blob."""
         return np.repeat(np.arange(self.n, dtype=np.int32), np.diff(self.blob_start))
