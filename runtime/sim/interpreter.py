@@ -841,12 +841,11 @@ class Run:
         value = self._received.get(name)
         if value is None:
             f, p = self.program.fields[name], self.percepts
-            if p.payloads is not None:
-                payloads = p.payloads
-                value = _decoded(f, payloads[:, f.offset], payloads[:, f.offset + 1] if f.encoding == "u16" else None)
+            per_sender = p.payloads is not None
+            column = (lambda k: p.payloads[:, k]) if per_sender else p.msg_byte
+            value = _decoded(f, column(f.offset), column(f.offset + 1) if f.encoding == "u16" else None)
+            if per_sender:
                 value = value[p.sender_index]
-            else:
-                value = _decoded(f, p.msg_byte(f.offset), p.msg_byte(f.offset + 1) if f.encoding == "u16" else None)
             self._received[name] = value
         return value
 
