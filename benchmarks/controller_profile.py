@@ -55,6 +55,10 @@ class _Clock:
         return timed
 
 
+# a compiled state's parts, by the words of the language
+_PARTS = {"led": "led", "motion": "move", "on_entry": "on entry", "on_exit": "on exit", "on_tick": "on tick"}
+
+
 def _profiled(clock: _Clock):
     """A Program whose compiled parts report to ``clock``."""
 
@@ -63,9 +67,7 @@ def _profiled(clock: _Clock):
             super().__init__(graph, params)
             for cs in self.states:
                 name = cs.state.name
-                for part in ("led", "motion", "on_entry", "on_exit", "on_tick"):
-                    label = {"motion": "move", "on_entry": "on entry", "on_exit": "on exit",
-                             "on_tick": "on tick"}.get(part, part)
+                for part, label in _PARTS.items():
                     setattr(cs, part, clock.wrap(f"{name}: {label}", getattr(cs, part)))
                 cs.transitions = [(t, clock.wrap(f"{name}: guard {self.labels[t]}", guard),
                                    clock.wrap(f"{name}: then {self.labels[t]}", actions))

@@ -7,7 +7,7 @@ markers. Other sections are left as they are.
     python benchmarks/results.py profile          # the main job's step, part by part
     python benchmarks/results.py table3 faults    # the sweeps: 240, 80 and 80 trials, long
     python benchmarks/results.py success100       # 160 trials at 100 robots, long
-    python benchmarks/results.py allocation       # its pairs rerun to the first find, long
+    python benchmarks/results.py allocation       # success100's pairs, from their stored first finds
     python benchmarks/results.py table3 --stored  # what a sweep's folder holds, no new trial
     python benchmarks/results.py library          # the library's controllers, and their pictures
 
