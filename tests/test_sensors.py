@@ -11,7 +11,13 @@ from fsmlang import palette
 from runtime.sim import kernels
 from runtime.sim.arena import Arena
 from runtime.sim.sensors import FOOTBOT_RADIUS as R
-from runtime.sim.sensors import SENSOR_ANGLES, light_readings, proximity_distance, proximity_reading
+from runtime.sim.sensors import (
+    SENSOR_ANGLES,
+    Percepts,
+    light_readings,
+    proximity_distance,
+    proximity_reading,
+)
 from runtime.sim.world import World, WorldConfig
 
 RED = palette.COLOUR_INDEX["red"]
@@ -473,14 +479,18 @@ def test_message_lists_on_reused_buffers_are_those_on_fresh_ones():
     assert all(x.tobytes() == y.tobytes() for x, y in zip(fresh, got, strict=True))
 
 
-def test_gather_column_is_numpy_indexing():
+def test_message_bytes_from_the_senders_payloads():
+    """Percepts that carry each sender's payload give each message its sender's bytes."""
+    from dataclasses import replace
+
     rng = np.random.default_rng(6)
-    table = rng.integers(0, 256, (50, 10)).astype(np.uint8)
-    for m in (0, 1, 3000):
-        rows = rng.integers(0, 50, m).astype(np.int32)
-        for c in (0, 4, 9):
-            got = kernels.gather_column(table, c, rows)
-            assert got.dtype == np.uint8 and np.array_equal(got, table[:, c][rows])
+    p = Percepts.build(3, messages=[(0, 1, 0.5, 0.0), (0, 2, 0.7, 0.0), (2, 1, 0.4, 0.0)])
+    payloads = rng.integers(0, 256, (3, 10)).astype(np.uint8)
+    by_sender = replace(p, payloads=payloads, _msg_data=None)
+    assert [by_sender.msg_byte(c).tolist() for c in (0, 9)] == \
+        [[payloads[s, c] for s in (1, 2, 1)] for c in (0, 9)]
+    assert by_sender.msg_data.dtype == np.uint8
+    assert np.array_equal(by_sender.msg_data, payloads[[1, 2, 1]])
 
 
 def test_blobs_from_the_messages_are_the_camera_pairs_blobs(monkeypatch):

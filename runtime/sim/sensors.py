@@ -199,13 +199,13 @@ class Percepts:
     def msg_data(self) -> np.ndarray:
         """(M, nbytes) uint8: each message's bytes."""
         if self._msg_data is None:
-            self._msg_data = kernels.gather_rows(self.payloads, self.msg_sender)
+            self._msg_data = self.payloads[self.sender_index]
         return self._msg_data
 
     def msg_byte(self, offset: int) -> np.ndarray:
         """(M,) uint8: byte ``offset`` of each message."""
         if self._msg_data is None:
-            return kernels.gather_column(self.payloads, offset, self.msg_sender)
+            return self.payloads[self.sender_index, offset]
         return self._msg_data[:, offset]
 
     @cached_property

@@ -35,8 +35,6 @@ from runtime.sim.kernels.messages import (
     CsrBuffers,
     buckets_for,
     camera_from_messages,
-    gather_column,
-    gather_rows,
     message_bearings,
     message_bearings_at,
     near_messages,
@@ -74,4 +72,4 @@ from runtime.sim.kernels.segments import (
 )
 from runtime.sim.kernels.threads import PARALLEL_MIN_PAIRS, PARALLEL_MIN_ROBOTS
 
-__all__ = ["CsrBuffers", "EdgeGrid", "N_RAYS", "OCCLUDABLE", "PARALLEL_MIN_PAIRS", "PARALLEL_MIN_ROBOTS", "RAB_BIT", "RAY_OFFSET", "RAY_SPACING", "SEES", "SEES_IJ", "SEES_JI", "TOUCH_BIT", "around_light", "buckets_for", "camera_from_messages", "classify_pairs", "diffuse", "gather_column", "gather_rows", "group_by_key", "light_kernel", "light_lean", "message_bearings", "message_bearings_at", "near_messages", "neighbour_pairs", "normalised", "occlude_pairs", "pair_csr", "proximity_edges", "proximity_readings", "proximity_robots", "seg_any_bits", "seg_count", "seg_first", "seg_first_value", "seg_max", "seg_repel", "segments_clear", "static_proximity"]
+__all__ = ["CsrBuffers", "EdgeGrid", "N_RAYS", "OCCLUDABLE", "PARALLEL_MIN_PAIRS", "PARALLEL_MIN_ROBOTS", "RAB_BIT", "RAY_OFFSET", "RAY_SPACING", "SEES", "SEES_IJ", "SEES_JI", "TOUCH_BIT", "around_light", "buckets_for", "camera_from_messages", "classify_pairs", "diffuse", "group_by_key", "light_kernel", "light_lean", "message_bearings", "message_bearings_at", "near_messages", "neighbour_pairs", "normalised", "occlude_pairs", "pair_csr", "proximity_edges", "proximity_readings", "proximity_robots", "seg_any_bits", "seg_count", "seg_first", "seg_first_value", "seg_max", "seg_repel", "segments_clear", "static_proximity"]

@@ -325,29 +325,6 @@ def buckets_for(entries: int, n: int) -> int:
     return int(min(64, max(1, entries // max(1, n))))
 
 
-@_threaded(1, 2 * PARALLEL_MIN_PAIRS)
-def gather_rows(table, rows):
-    """``table[rows]`` for a 2-D table, in parallel."""
-    m = rows.shape[0]
-    w = table.shape[1]
-    out = np.empty((m, w), dtype=table.dtype)
-    for p in prange(m):
-        r = rows[p]
-        for c in range(w):
-            out[p, c] = table[r, c]
-    return out
-
-
-@numba.njit(cache=True)
-def gather_column(table, column, rows):
-    """``table[rows, column]`` for a 2-D table (numpy's fancy indexing casts int32 ``rows``
-    to intp first, which costs more than the gather at a few thousand rows)."""
-    out = np.empty(rows.shape[0], dtype=table.dtype)
-    for p in range(rows.shape[0]):
-        out[p] = table[rows[p], column]
-    return out
-
-
 @numba.njit(cache=True)
 def near_messages(msg_range, msg_receiver, msg_sender, pos, limit):
     """The messages ranged closer than ``limit``: their receivers (int64) and the offsets
