@@ -1,7 +1,7 @@
 """How much task allocation could save at best, per pair of a stored sweep (issue 20, item 1).
 
-    python benchmarks/allocation_bound.py [STORE] [--founder LABEL] [--arenas A,B] [--limit N] [--pairs]
-                                          [--baseline NAME] [--treatment NAME]
+    python benchmarks/allocation_bound.py [STORE] [--founder LABEL] [--subgoal LABEL] [--arenas A,B]
+                                          [--limit N] [--pairs] [--baseline NAME] [--treatment NAME]
 
 Paired trials run the two controllers on the same seed, and the controller with task
 allocation is the other one plus states and transitions that a robot enters only once the goal
@@ -15,7 +15,9 @@ before the summary had `first_fired` lack it: then it reruns the trial up to it)
 arena and over the arenas: the find tick, the formation ticks, how often allocation formed its
 path sooner, and the resource reduction as Table III defines it (``1 - median active
 robot-seconds with / without``, formed trials) beside the largest it could be (the same with
-``robots × find × 0.1 s`` for the numerator). The store's trials must be of the controllers on
+``robots × find × 0.1 s`` for the numerator). A second table splits each controller's time
+after the find in two: to its first subgoal (its transition LABEL of ``--subgoal``, `c`, first
+firing) and from there to formation (the chain built), medians over the pairs where both formed. The store's trials must be of the controllers on
 disk (every trial's sha256 is checked), without failures (a failed robot is not active: the
 bound would not hold). ``--baseline`` and ``--treatment`` name the two controllers (their
 behaviour names; default the paper's two).
@@ -65,10 +67,17 @@ def find_tick(trial: dict, label: str) -> int | None:
     return run.summary["first_fired"][label]
 
 
+def _first(trial: dict, label: str) -> int | None:
+    """The tick the trial's transition ``label`` first fired, as stored (None: never, or a store
+    older than `first_fired`)."""
+    return json.loads(trial.get("first_fired_json") or "{}").get(label)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("store", nargs="?", default=str(ROOT / "out" / "results-paper100" / "trials.sqlite"))
     p.add_argument("--founder", default="j", help="the transition by which a robot first finds the goal")
+    p.add_argument("--subgoal", default="c", help="the transition by which a robot becomes the chain's first subgoal")
     p.add_argument("--limit", type=int, default=None, help="only the first N pairs")
     p.add_argument("--pairs", action="store_true", help="also print each pair (JSON lines)")
     p.add_argument("--arenas", default=None, help="only these arenas (comma-separated names)")
@@ -101,7 +110,8 @@ def main(argv=None) -> int:
                "formed_without": without["formation_tick"], "formed_with": with_["formation_tick"],
                "active_without": without["active_robot_seconds"] if without["formed"] else None,
                "active_with": with_["active_robot_seconds"] if with_["formed"] else None,
-               "spent_before_find": spent}
+               "spent_before_find": spent,
+               "subgoal_without": _first(without, args.subgoal), "subgoal_with": _first(with_, args.subgoal)}
         per_arena.setdefault(arena, []).append(row)
         if args.pairs:
             print(json.dumps(row), flush=True)
@@ -132,6 +142,16 @@ def main(argv=None) -> int:
         print(f"| {arena} | {len(rows)} | {median(rows, 'find')} | {median(rows, 'formed_without')} | "
               f"{median(rows, 'formed_with')} | {sooner}/{len(both)} | {median(lead, 'lead')} | "
               f"{reduction} | {bound} |")
+    print("\nAfter the find (medians over the pairs where both formed; ticks of 0.1 s): to the first "
+          "subgoal, and from it to formation (the chain built).\n")
+    print("| arena | pairs | find to first subgoal without | with | first subgoal to formation without | with |")
+    print("| :--- | ---: | ---: | ---: | ---: | ---: |")
+    for arena, rows in [*per_arena.items(), ("all", every)]:
+        both = [r for r in rows if r["formed_without"] is not None and r["formed_with"] is not None
+                and r["find"] is not None and r["subgoal_without"] is not None and r["subgoal_with"] is not None]
+        cells = [median([{"v": r[f"subgoal_{w}"] - r["find"]} for r in both], "v") for w in ("without", "with")]
+        cells += [median([{"v": r[f"formed_{w}"] - r[f"subgoal_{w}"]} for r in both], "v") for w in ("without", "with")]
+        print(f"| {arena} | {len(both)} | " + " | ".join(cells) + " |")
     if reductions:
         print(f"\nOver the arenas ({len(every)} pairs): mean resource reduction "
               f"{100 * statistics.mean(reductions):.1f}%, the largest it could be "

@@ -7,7 +7,6 @@ docs/language.md (between its `BEGIN GENERATED` / `END GENERATED` markers).
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import os
 import re
@@ -226,10 +225,8 @@ def test_renderers_on_nothing():
 # ---- the benchmark's generated controller -----------------------------------------------------
 
 
-def test_benchmark_controller_is_valid_and_clean():
-    spec = importlib.util.spec_from_file_location("check_bench", ROOT / "benchmarks" / "check_bench.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+def test_benchmark_controller_is_valid_and_clean(bench_script):
+    bench = bench_script("check_bench")
     text = bench.generate(600)
     compiled = load("bench.fsm", text)
     assert not compiled.diagnostics, render_text(compiled.diagnostics[:5], compiled.sources)

@@ -533,19 +533,12 @@ def _gone(pid: int) -> bool:
         return False
 
 
-def _benchmark(name: str):
-    """The script ``benchmarks/NAME.py`` as a module."""
-    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_the_allocation_bound_reads_the_stored_first_find_and_computes_table_iiis_reduction(tmp_path, capsys):
+def test_the_allocation_bound_reads_the_stored_first_find_and_computes_table_iiis_reduction(tmp_path, capsys, bench_script):
     """benchmarks/allocation_bound.py on a store of two pairs whose trials carry `first_fired`:
     no trial is rerun, and the reduction and its bound are Table III's (1 - median active
-    robot-seconds with / without), the bound with robots x find tick x 0.1 s for the numerator."""
-    bound = _benchmark("allocation_bound")
+    robot-seconds with / without), the bound with robots x find tick x 0.1 s for the numerator;
+    the time after the find is split at each controller's first subgoal (its `c`)."""
+    bound = bench_script("allocation_bound")
     conn = connect(tmp_path / "trials.sqlite")
     conn.execute("INSERT INTO sweeps (started, version, spec_json, behaviors_json) VALUES ('t', 'v', '{}', '{}')")
     cols = ["key", "sweep_id", "behavior", "behavior_name", "behavior_sha256", "arena", "arena_name",
@@ -557,14 +550,15 @@ def test_the_allocation_bound_reads_the_stored_first_find_and_computes_table_iii
     for arena, base, treated, find, formed_sg, formed_ta in [("open1", 1000.0, 400.0, 200, 900, 800),
                                                               ("open2", 2000.0, 1500.0, 500, 1000, 1200),
                                                               ("open3", 1500.0, 3000.0, 300, 1000, None)]:
-        for name, active, formed, first in [(bound.WITHOUT, base, formed_sg, None),
-                                            (bound.WITH, treated, formed_ta, find)]:
+        # the first subgoal: without allocation 300 ticks after the find, with it 50
+        for name, active, formed, first in [(bound.WITHOUT, base, formed_sg, {"c": find + 300}),
+                                            (bound.WITH, treated, formed_ta, {"j": find, "c": find + 50})]:
             path = f"behaviors/{name}.fsm"
             sha = _sources_digest(behavior_sources(REPO / path)[1])
             conn.execute(f"INSERT INTO trials ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})",
                          [f"{arena}-{name}", 1, path, name, sha, arena, arena, "a", 10, 0, 7, 30000, "{}",
                           (formed or 29900) + 100, formed is not None, formed, "[]", active, 5, "{}", "{}",
-                          1.0, "v", "t", json.dumps({"j": first})])
+                          1.0, "v", "t", json.dumps(first)])
     conn.commit()
     assert bound.main([str(tmp_path / "trials.sqlite")]) == 0
     out = capsys.readouterr().out
@@ -573,6 +567,10 @@ def test_the_allocation_bound_reads_the_stored_first_find_and_computes_table_iii
     assert "| open1 | 1 | 200 | 900 | 800 | 1/1 | 700 | 60.0 | 80.0 |" in out
     assert "| open2 | 1 | 500 | 1000 | 1200 | 0/1 | 500 | 25.0 | 75.0 |" in out
     assert "mean resource reduction 42.5%, the largest it could be 77.5%" in out
+    # after the find: open1 chains built in 900 - 500 and 800 - 250 ticks, open2 in 1000 - 800
+    # and 1200 - 550; open3 (no formation with) has no pair, and all is their medians
+    assert "| open1 | 1 | 300 | 50 | 400 | 550 |" in out and "| open2 | 1 | 300 | 50 | 200 | 650 |" in out
+    assert "| open3 | 0 | – | – | – | – |" in out and "| all | 2 | 300 | 50 | 300 | 600 |" in out
     # a trial of another version of a controller than the one on disk: refused
     conn.execute("UPDATE trials SET behavior_sha256 = 'old' WHERE arena_name = 'open3' AND formed = 0")
     conn.commit()
@@ -581,9 +579,9 @@ def test_the_allocation_bound_reads_the_stored_first_find_and_computes_table_iii
         bound.main([str(tmp_path / "trials.sqlite")])
 
 
-def test_compare_stores_pairs_two_sweeps_trial_by_trial(tmp_path, capsys):
+def test_compare_stores_pairs_two_sweeps_trial_by_trial(tmp_path, capsys, bench_script):
     """benchmarks/compare_stores.py: only the trials both stores hold are paired, per controller."""
-    compare = _benchmark("compare_stores")
+    compare = bench_script("compare_stores")
     cols = ["key", "sweep_id", "behavior", "behavior_name", "behavior_sha256", "arena", "arena_name",
             "arena_sha256", "robots", "trial", "seed", "max_ticks", "params_json", "ticks", "formed",
             "formation_tick", "path_intact", "path_json", "active_robot_seconds", "engaged_robots",
@@ -614,9 +612,9 @@ def test_compare_stores_pairs_two_sweeps_trial_by_trial(tmp_path, capsys):
     assert "trial 0" not in out
 
 
-def test_spells_are_the_runs_of_frames_in_a_state_per_robot():
+def test_spells_are_the_runs_of_frames_in_a_state_per_robot(bench_script):
     """benchmarks/spells.py: a robot's consecutive frames in the state, each run one spell."""
-    spells = _benchmark("spells")
+    spells = bench_script("spells")
     inside = np.array([[1, 0, 1],
                        [1, 0, 0],
                        [0, 0, 1],
@@ -626,11 +624,11 @@ def test_spells_are_the_runs_of_frames_in_a_state_per_robot():
     assert spells.spells(np.zeros((3, 2), dtype=bool), 5.0).size == 0
 
 
-def test_the_controller_profile_times_every_part_of_the_step_and_leaves_the_run_as_it_was():
+def test_the_controller_profile_times_every_part_of_the_step_and_leaves_the_run_as_it_was(bench_script):
     """benchmarks/controller_profile.py: the parts it lists are the states' guards, hooks, LEDs
     and motions and `every tick`, they add up to no more than the steps, and the trial is the
     one `simulate` runs without the clock (the same final states and transitions)."""
-    profiler = _benchmark("controller_profile")
+    profiler = bench_script("controller_profile")
     graph = fsmlang.load(REPO / "behaviors" / "subgoal.fsm")
     arena = load_arena("open1")
     result, clock, step_seconds = profiler.profile(graph, arena, 20, seed=3, ticks=60)
