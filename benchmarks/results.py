@@ -22,6 +22,7 @@ import json
 import os
 import platform
 import re
+import sqlite3
 import subprocess
 import sys
 import tempfile
@@ -290,9 +291,20 @@ def sweep(spec: str, out_dir: str, extra: list[str] | None = None) -> tuple[str,
 
 
 def table3() -> str:
+    # Its 100-robot cells are success100's trials 0-4 (the same seeds, the same keys): a first
+    # run takes them from that sweep's store rather than running them again.
+    store, shared = ROOT / "out/results-paper/trials.sqlite", ROOT / "out/results-paper100/trials.sqlite"
+    if not store.exists() and shared.exists() and not STORED:
+        store.parent.mkdir(parents=True, exist_ok=True)
+        source, copy = sqlite3.connect(shared), sqlite3.connect(store)
+        source.backup(copy)
+        source.close(), copy.close()
     command, text = sweep("experiments/paper.toml", "out/results-paper")
     note = ("Definitions: [experiments.md](experiments.md#table-iii). `--resume` continues a "
-            "stopped sweep; trials already stored for the same controllers are not rerun.")
+            "stopped sweep; trials already stored for the same controllers are not rerun. The "
+            "100-robot trials are those of the success100 sweep below with the same seeds "
+            "(trials 0-4): where `out/results-paper` holds no store yet, this command starts "
+            "from a copy of `out/results-paper100`'s, whose trials of other keys it does not count.")
     return section([command], text, note)
 
 
