@@ -16,11 +16,11 @@ arena and over the arenas: the find tick, the formation ticks, how often allocat
 path sooner, and the resource reduction as Table III defines it (``1 - median active
 robot-seconds with / without``, formed trials) beside the largest it could be (the same with
 ``robots × find × 0.1 s`` for the numerator). A second table splits each controller's time
-after the find in two: to its first subgoal (its transition LABEL of ``--subgoal``, `c`, first
-firing) and from there to formation (the chain built), medians over the pairs where both formed. The store's trials must be of the controllers on
-disk (every trial's sha256 is checked), without failures (a failed robot is not active: the
-bound would not hold). ``--baseline`` and ``--treatment`` name the two controllers (their
-behaviour names; default the paper's two).
+after the find in two: to its first subgoal (the first firing of its transition ``--subgoal``,
+`c`) and from there to formation (the chain built), medians over the pairs where both formed.
+The store's trials must be of the controllers on disk (every trial's sha256 is checked),
+without failures (a failed robot is not active: the bound would not hold). ``--baseline`` and
+``--treatment`` name the two controllers (their behaviour names; default the paper's two).
 """
 
 from __future__ import annotations

@@ -298,7 +298,8 @@ def table3() -> str:
         store.parent.mkdir(parents=True, exist_ok=True)
         source, copy = sqlite3.connect(shared), sqlite3.connect(store)
         source.backup(copy)
-        source.close(), copy.close()
+        source.close()
+        copy.close()
     command, text = sweep("experiments/paper.toml", "out/results-paper")
     note = ("Definitions: [experiments.md](experiments.md#table-iii). `--resume` continues a "
             "stopped sweep; trials already stored for the same controllers are not rerun. The "
