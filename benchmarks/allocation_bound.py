@@ -1,7 +1,8 @@
 """How much task allocation could save at best, per pair of a stored sweep (issue 20, item 1).
 
-    python benchmarks/allocation_bound.py [STORE] [--founder LABEL] [--subgoal LABEL] [--arenas A,B]
-                                          [--limit N] [--pairs] [--baseline NAME] [--treatment NAME]
+    python benchmarks/allocation_bound.py [STORE] [--spec SPEC] [--founder LABEL] [--subgoal LABEL]
+                                          [--arenas A,B] [--limit N] [--pairs] [--baseline NAME]
+                                          [--treatment NAME]
 
 Paired trials run the two controllers on the same seed, and the controller with task
 allocation is the other one plus states and transitions that a robot enters only once the goal
@@ -20,7 +21,8 @@ after the find in two: to its first subgoal (the first firing of its transition 
 `c`) and from there to formation (the chain built), medians over the pairs where both formed.
 The store's trials must be of the controllers on disk (every trial's sha256 is checked),
 without failures (a failed robot is not active: the bound would not hold). ``--baseline`` and
-``--treatment`` name the two controllers (their behaviour names; default the paper's two).
+``--treatment`` name the two controllers (their behaviour names; default the paper's two);
+``--spec`` keeps the trials of that sweep spec alone (a store may hold another sweep's too).
 """
 
 from __future__ import annotations
@@ -42,10 +44,12 @@ from runtime.experiments.plan import _sources_digest, behavior_sources  # noqa: 
 WITHOUT, WITH = "subgoal", "subgoal_task_allocation"
 
 
-def pairs(store: Path, without: str = WITHOUT, with_: str = WITH):
+def pairs(store: Path, without: str = WITHOUT, with_: str = WITH, keys: set[str] | None = None):
+    """The store's pairs of trials (one of each controller per arena, swarm size and trial
+    index), only those whose keys are in ``keys`` when given."""
     conn = sqlite3.connect(store)
     conn.row_factory = sqlite3.Row
-    rows = [dict(r) for r in conn.execute("SELECT * FROM trials")]
+    rows = [dict(r) for r in conn.execute("SELECT * FROM trials") if keys is None or r["key"] in keys]
     by_cell: dict[tuple, dict] = {}
     for r in rows:
         by_cell.setdefault((r["arena_name"], r["robots"], r["trial"]), {})[r["behavior_name"]] = r
@@ -76,6 +80,7 @@ def _first(trial: dict, label: str) -> int | None:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("store", nargs="?", default=str(ROOT / "out" / "results-paper100" / "trials.sqlite"))
+    p.add_argument("--spec", default=None, help="only the trials of this sweep spec (.toml)")
     p.add_argument("--founder", default="j", help="the transition by which a robot first finds the goal")
     p.add_argument("--subgoal", default="c", help="the transition by which a robot becomes the chain's first subgoal")
     p.add_argument("--limit", type=int, default=None, help="only the first N pairs")
@@ -86,7 +91,16 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if not Path(args.store).is_file():
         sys.exit(f"{args.store}: no such store (run the sweep first, see docs/experiments.md)")
-    found = pairs(Path(args.store), args.baseline, args.treatment)
+    keys = None
+    if args.spec:
+        from runtime.experiments.plan import make_plan
+        from runtime.experiments.spec import ExperimentError, load_spec
+
+        try:
+            keys = {t.key for t in make_plan(*load_spec(args.spec)).trials}
+        except ExperimentError as err:
+            sys.exit(str(err))
+    found = pairs(Path(args.store), args.baseline, args.treatment, keys)
     if not found:
         sys.exit(f"{args.store}: no pair of trials of {args.baseline} and {args.treatment}")
     if args.arenas:

@@ -571,6 +571,20 @@ def test_the_allocation_bound_reads_the_stored_first_find_and_computes_table_iii
     # and 1200 - 550; open3 (no formation with) has no pair, and all is their medians
     assert "| open1 | 1 | 300 | 50 | 400 | 550 |" in out and "| open2 | 1 | 300 | 50 | 200 | 650 |" in out
     assert "| open3 | 0 | – | – | – | – |" in out and "| all | 2 | 300 | 50 | 300 | 600 |" in out
+    # --spec: the pairs of that spec's trials alone (here open1's, its keys given to those rows)
+    spec = tmp_path / "one.toml"
+    spec.write_text('behaviors = ["behaviors/subgoal.fsm", "behaviors/subgoal_task_allocation.fsm"]\n'
+                    'arenas = ["open1"]\nrobots = [10]\ntrials = 1\n')
+    from runtime.experiments.plan import make_plan
+    from runtime.experiments.spec import load_spec
+    for t in make_plan(*load_spec(str(spec))).trials:
+        conn.execute("UPDATE trials SET key = ? WHERE key = ?", (t.key, f"open1-{Path(t.behavior).stem}"))
+    conn.commit()
+    assert bound.main([str(tmp_path / "trials.sqlite"), "--spec", str(spec)]) == 0
+    out = capsys.readouterr().out
+    assert "| open1 | 1 | 200 | 900 | 800 | 1/1 | 700 | 60.0 | 80.0 |" in out and "| open2 |" not in out
+    with pytest.raises(SystemExit, match="no such spec file"):
+        bound.main([str(tmp_path / "trials.sqlite"), "--spec", str(tmp_path / "none.toml")])
     # a trial of another version of a controller than the one on disk: refused
     conn.execute("UPDATE trials SET behavior_sha256 = 'old' WHERE arena_name = 'open3' AND formed = 0")
     conn.commit()
