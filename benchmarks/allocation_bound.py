@@ -134,16 +134,22 @@ def main(argv=None) -> int:
           "mean largest possible (%) |")
     print("| :--- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
 
-    def median(rows, key):
-        values = [r[key] for r in rows if r[key] is not None]
+    def median_of(values):
+        values = [v for v in values if v is not None]
         return f"{statistics.median(values):.0f}" if values else "–"
+
+    def median(rows, key):
+        return median_of(r[key] for r in rows)
+
+    def formed_both(rows):
+        return [r for r in rows if r["formed_without"] is not None and r["formed_with"] is not None]
 
     every, reductions, bounds = [], [], []
     for arena, rows in per_arena.items():
         every += rows
-        both = [r for r in rows if r["formed_without"] is not None and r["formed_with"] is not None]
+        both = formed_both(rows)
         sooner = sum(r["formed_with"] < r["formed_without"] for r in both)
-        lead = [{"lead": r["formed_without"] - r["find"]} for r in both if r["find"] is not None]
+        lead = median_of(r["formed_without"] - r["find"] for r in both if r["find"] is not None)
         # as Table III: 1 - median active robot-seconds with / without, over formed trials
         base = [r["active_without"] for r in rows if r["active_without"] is not None]
         with_ = [r["active_with"] for r in rows if r["active_with"] is not None]
@@ -154,17 +160,17 @@ def main(argv=None) -> int:
             bounds.append(1 - statistics.median(spent) / statistics.median(base))
             reduction, bound = f"{100 * reductions[-1]:.1f}", f"{100 * bounds[-1]:.1f}"
         print(f"| {arena} | {len(rows)} | {median(rows, 'find')} | {median(rows, 'formed_without')} | "
-              f"{median(rows, 'formed_with')} | {sooner}/{len(both)} | {median(lead, 'lead')} | "
+              f"{median(rows, 'formed_with')} | {sooner}/{len(both)} | {lead} | "
               f"{reduction} | {bound} |")
     print("\nAfter the find (medians over the pairs where both formed; ticks of 0.1 s): to the first "
           "subgoal, and from it to formation (the chain built).\n")
     print("| arena | pairs | find to first subgoal without | with | first subgoal to formation without | with |")
     print("| :--- | ---: | ---: | ---: | ---: | ---: |")
     for arena, rows in [*per_arena.items(), ("all", every)]:
-        both = [r for r in rows if r["formed_without"] is not None and r["formed_with"] is not None
-                and r["find"] is not None and r["subgoal_without"] is not None and r["subgoal_with"] is not None]
-        cells = [median([{"v": r[f"subgoal_{w}"] - r["find"]} for r in both], "v") for w in ("without", "with")]
-        cells += [median([{"v": r[f"formed_{w}"] - r[f"subgoal_{w}"]} for r in both], "v") for w in ("without", "with")]
+        both = [r for r in formed_both(rows) if None not in (r["find"], r["subgoal_without"], r["subgoal_with"])]
+        sides = ("without", "with")
+        cells = [median_of(r[f"subgoal_{w}"] - r["find"] for r in both) for w in sides]
+        cells += [median_of(r[f"formed_{w}"] - r[f"subgoal_{w}"] for r in both) for w in sides]
         print(f"| {arena} | {len(both)} | " + " | ".join(cells) + " |")
     if reductions:
         print(f"\nOver the arenas ({len(every)} pairs): mean resource reduction "
