@@ -441,3 +441,61 @@ def test_a_right_side_or_branch_that_reads_messages_per_robot_runs_for_the_robot
     assert run.vars["count"].tolist() == [-1, 0, 1, 1]
     # robot 0 is decided by `k == 0` (or) and `k > 0` (and, if): its one message is never read
     assert rows_seen and max(rows_seen) < len(msgs) and all(n == len(msgs) - 1 for n in rows_seen)
+
+
+def test_message_predicates_chains_give_the_values_of_evaluating_every_operand_on_every_row():
+    """A chain of `and` / `or` in a message predicate takes the operands that read only the
+    message first and evaluates the others on the rows still undecided: the counts are those
+    of the predicate read row by row, whether few or most rows are decided, with a local bound
+    around the chain, a constant operand, and `or`; for robots whose rows are a slice from
+    the first row (every robot), a slice from a later one (state High) and a list (Sparse)."""
+    prog = program(MESSAGE + """
+        var k = 0
+        var a = 0
+        var b = 0
+        var c = 0
+        var d = 0
+        var e = 0
+        action count_all "the counts" {
+          k = id % 3
+          a = received.count(where: robot_id % 3 == k and terminate)
+          b = received.count(where: robot_id % 3 == k and level > 0 and sender.range < 0.5m)
+          c = received.count(where: robot_id % 3 == k or terminate or level == 4)
+          d = received.count(where: let x = level in robot_id % 3 == k and x > 1)
+          e = received.count(where: true and k == 1 and not terminate)
+        }
+        every tick {
+          level = id % 5
+          robot_id = id
+          terminate = id % 7 == 0
+        }
+        state A initial { led black on tick { do count_all } }
+        state High { led red on tick { do count_all } }
+        state Sparse { led blue on tick { do count_all } }
+        transition few: A -> Sparse when id % 13 == 5
+        transition up: A -> High when id >= 20
+        stop never
+    """)
+    n = 40
+    rng = np.random.default_rng(5)
+    pairs = [(r, s) for r in range(n) for s in range(n) if r != s and rng.random() < 0.4]
+    ranges = rng.uniform(0.05, 1.0, len(pairs))
+    run = start(prog, n)
+    alive = np.ones(n, bool)
+    run.step(quiet(n), alive)  # the fields are sent from the first step on; robots move
+    payload = run.payload()
+    msgs = [(r, s, float(d), 0.0, payload[s].tolist()) for (r, s), d in zip(pairs, ranges)]
+    run.step(quiet(n, messages=msgs), alive)
+    state = [prog.state_names[x] for x in run.state]
+    assert state[5] == state[18] == state[31] == "Sparse" and state[30] == "High" and state[3] == "A"
+    want = {name: np.zeros(n) for name in "abcde"}
+    for (r, s), d in zip(pairs, ranges):
+        k, level, terminate = r % 3, s % 5, s % 7 == 0
+        want["a"][r] += s % 3 == k and terminate
+        want["b"][r] += s % 3 == k and level > 0 and d < 0.5
+        want["c"][r] += s % 3 == k or terminate or level == 4
+        want["d"][r] += s % 3 == k and level > 1
+        want["e"][r] += k == 1 and not terminate
+    for name, counts in want.items():
+        assert run.vars[name].tolist() == counts.tolist(), name
+    assert 0 < want["a"].sum() < len(pairs) / 4  # few rows pass the message's own question

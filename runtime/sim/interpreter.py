@@ -415,6 +415,8 @@ class Program:
         return bind
 
     def _binary(self, e: m.Binary, message: bool):
+        if message and e.op in ("and", "or"):
+            return self._message_logical(e)
         operand = self._target if e.op == "|" else self._expr
         left, right = operand(e.left, message), operand(e.right, message)
         ops = {
@@ -461,6 +463,41 @@ class Program:
 
             return logical
         return lambda run, sel: op(left(run, sel), right(run, sel))
+
+    def _message_logical(self, e: m.Binary):
+        """``and`` / ``or`` in a message predicate, over rows of messages. Its operands (the
+        whole chain of the one operator) are taken in order of cost: first those that read only
+        what the message itself says (the sender's fields, its range), which need no receiver's
+        value gathered for each row; each next operand is evaluated on the rows the ones before
+        left undecided alone, where those are fewer than half (the chain's nest end, a `formed`
+        flag: most messages answer the first question). A predicate has no effects, and ``and``
+        and ``or`` of booleans do not depend on the order: the same values, over fewer rows."""
+        parts = list(_chain(e, e.op))
+        # a local bound around the chain holds one value per row of the whole selection: its
+        # operands then all see that selection
+        bound_outside = any(isinstance(x, m.Ref) and x.scope == "local" and x.slot in self._message_slots
+                            for part in parts for x in walk(part))
+        parts.sort(key=lambda x: not _said_by_sender(x))  # stable: the author's order otherwise
+        fns = [self._expr(x, message=True) for x in parts]
+        decisive = e.op == "or"
+        combine = np.logical_or if decisive else np.logical_and
+
+        def logical(run, sel, fns=fns):
+            a = _row_bools(fns[0](run, sel), run, sel)
+            if len(fns) == 1:
+                return a
+            undecided = ~a if decisive else a
+            count = np.count_nonzero(undecided)
+            if count == 0:  # a fresh array: ``a`` may be a value kept for the tick
+                return (np.ones if decisive else np.zeros)(a.shape, dtype=bool)
+            if bound_outside or 2 * count >= a.size:
+                return combine(a, logical(run, sel, fns[1:]))
+            at = np.flatnonzero(undecided)
+            out = a.copy()
+            out[at] = logical(run, (at + (sel.start or 0)) if isinstance(sel, slice) else sel[at], fns[1:])
+            return out
+
+        return logical
 
     def _call(self, e: m.Call, message: bool):
         spec = catalogue.PRIMITIVES[e.name]
@@ -659,6 +696,44 @@ def _lazy(*branches) -> bool:
         return False
     return any(_reads(x) and any(a.type in ("pred", "per_message") for a in catalogue.PRIMITIVES[x.name].args)
                for x in calls)
+
+
+def _chain(e, op: str):
+    """The operands of a chain of one operator (``a and b and c``), left to right."""
+    if isinstance(e, m.Binary) and e.op == op:
+        yield from _chain(e.left, op)
+        yield from _chain(e.right, op)
+    else:
+        yield e
+
+
+def _said_by_sender(e) -> bool:
+    """Whether a message predicate's operand reads only what each message itself carries: the
+    sender's fields, its range, constants and parameters (no receiver's value, no primitive)."""
+    if isinstance(e, m.Const):
+        return True
+    if isinstance(e, m.Ref):
+        return e.scope in ("received", "param")
+    if isinstance(e, m.Call):
+        return e.name == "sender.range"
+    if isinstance(e, m.Unary):
+        return _said_by_sender(e.operand)
+    if isinstance(e, m.Binary):
+        return _said_by_sender(e.left) and _said_by_sender(e.right)
+    if isinstance(e, m.Cond):
+        return all(_said_by_sender(x) for x in (e.condition, e.then, e.otherwise))
+    return False
+
+
+def _row_bools(value, run, sel) -> np.ndarray:
+    """A predicate operand's value as one bool per message row of ``sel`` (a constant holds for
+    every row)."""
+    value = np.asarray(value, dtype=bool)
+    if value.ndim:
+        return value
+    rows = len(run.percepts.msg_receiver)
+    count = len(range(*sel.indices(rows))) if isinstance(sel, slice) else len(sel)
+    return np.full(count, bool(value))
 
 
 def _static(e) -> bool:
