@@ -129,6 +129,24 @@ def test_message_fields_encode_big_endian_with_their_unit():
     assert out[0, 2] == 255  # saturates to the u8 range
 
 
+def test_a_field_written_every_tick_sends_what_it_holds_each_tick():
+    """A field written each tick with the values it held is sent as before; written with new
+    ones (robot 1's level from the third tick on, NaN from the fifth), it sends them."""
+    prog = program(MESSAGE + """
+        state A initial {
+          led black
+          on tick { level = if id == 1 and time >= 0.2s then (if time >= 0.4s then 0 / 0 else 7) else 3 }
+        }
+        transition t: A -> A when received.any(level > 5)
+    """)
+    run = start(prog, 2)
+    sent = []
+    for _ in range(6):
+        run.step(quiet(2), np.ones(2, bool))
+        sent.append(run.payload()[:, 2].tolist())
+    assert sent == [[3, 3], [3, 3], [3, 7], [3, 7], [3, 0], [3, 0]]
+
+
 def test_received_fields_decode_and_predicates_see_the_receiver():
     prog = program(MESSAGE + """
         var heard: duration = 0s

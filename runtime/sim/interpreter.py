@@ -377,9 +377,25 @@ class Program:
             # Each branch only for the robots that take it, where that saves reading messages
             # (see _lazy): the same values, over fewer message rows.
             lazy = not message and not vector and e.type != "target" and _lazy(e.then, e.otherwise)
+            # A group that takes one branch whole (the same condition for every robot of it)
+            # evaluates that branch alone, where the other keeps no state of its call sites
+            # and the value is the one np.where gives (a float array; a bool one for a
+            # condition): the same values, one branch's work.
+            one_branch = not message and e.type != "target" and not _keeps_site_state(e.then, e.otherwise)
+            shape = (2,) if vector else ()
 
             def choose(run, sel):
                 cv = np.asarray(c(run, sel))
+                if one_branch and cv.dtype == np.bool_ and cv.shape == sel.shape:
+                    held = np.count_nonzero(cv)
+                    if held == 0 or held == cv.size:
+                        taken = (a if held else b)(run, sel)
+                        if (isinstance(taken, np.ndarray) and taken.shape == cv.shape + shape
+                                and taken.dtype == (np.bool_ if e.type == "bool" else np.float64)):
+                            return taken
+                        other = (b if held else a)(run, sel)
+                        then, otherwise = (taken, other) if held else (other, taken)
+                        return np.where(cv[:, None] if vector else cv, then, otherwise)
                 if lazy and cv.dtype == np.bool_ and cv.shape == sel.shape:
                     then, otherwise = a(run, sel[cv]), b(run, sel[~cv])
                     out = np.empty(cv.shape, dtype=np.result_type(then, otherwise))
@@ -691,9 +707,9 @@ def _lazy(*branches) -> bool:
     variables: evaluated on those robots' message rows alone, see Program._call), and none
     calls a primitive of its own call site (random draws, state kept between ticks), which
     must see every robot it saw before."""
-    calls = [x for e in branches for x in walk(e) if isinstance(x, m.Call)]
-    if any(catalogue.PRIMITIVES[x.name].per_site for x in calls):
+    if _keeps_site_state(*branches):
         return False
+    calls = [x for e in branches for x in walk(e) if isinstance(x, m.Call)]
     return any(_reads(x) and any(a.type in ("pred", "per_message") for a in catalogue.PRIMITIVES[x.name].args)
                for x in calls)
 
@@ -736,6 +752,13 @@ def _row_bools(value, run, sel) -> np.ndarray:
     return np.full(count, bool(value))
 
 
+def _keeps_site_state(*branches) -> bool:
+    """Whether these expressions call a primitive of its own call site (random draws, state
+    kept between ticks), which must see every robot it saw before, every tick."""
+    return any(isinstance(x, m.Call) and catalogue.PRIMITIVES[x.name].per_site
+               for e in branches for x in walk(e))
+
+
 def _static(e) -> bool:
     """Whether ``e`` is known before the run starts: constants and parameters only."""
     if isinstance(e, m.Const):
@@ -774,6 +797,7 @@ class Run:
         self.fields = {name: np.zeros(n, dtype=_dtype(f.type)) for name, f in program.fields.items()}
         self._payload = np.zeros((n, program.message_size), dtype=np.uint8)
         self._encoded: dict[str, int] = {}  # field -> the version its bytes in _payload encode
+        self._encoded_values: dict[str, np.ndarray] = {}  # field -> the values they encode
         self.mechanism = np.zeros(n, dtype=np.int8)
         self.requests: dict[tuple, np.ndarray] = {}  # world actions of this step: key -> robots
         self.metric_source = None  # the run's DeclaredMetrics (its values of this tick), if any
@@ -926,13 +950,17 @@ class Run:
 
     def payload(self) -> np.ndarray:
         """Every robot's message bytes (a fresh array). A field's bytes are encoded again only
-        after an action has written the field (its version, see ``_call``)."""
+        after an action has written the field (its version, see ``_call``) and its values are
+        not those last encoded (most writes, every tick, write what the field held)."""
         for name, f in self.program.fields.items():
             version = self.versions.get(name, 0)
             if self._encoded.get(name) == version:
                 continue
             self._encoded[name] = version
             values = self.fields[name]
+            if np.array_equal(values, self._encoded_values.get(name)):
+                continue
+            self._encoded_values[name] = values.copy()
             if f.encoding == "flag":
                 counts = values.astype(np.int64) != 0
             else:  # saturated to the field's counts; an undefined value (NaN) sends 0
