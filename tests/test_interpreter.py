@@ -517,3 +517,33 @@ def test_message_predicates_chains_give_the_values_of_evaluating_every_operand_o
     for name, counts in want.items():
         assert run.vars[name].tolist() == counts.tolist(), name
     assert 0 < want["a"].sum() < len(pairs) / 4  # few rows pass the message's own question
+
+
+def test_arithmetic_primitives_give_each_robot_its_own_value_in_any_group():
+    """`abs`, `min`, `max`, `clamp`, `floor` and `ceil` over a state's robots (here 1 and 3 of
+    5, then every robot) give each robot the value of its own arguments, constants included."""
+    prog = program("""
+        var a = 0
+        var b = 0
+        var c = 0
+        var d = 0
+        action compute "the values" {
+          a = abs(1.5 - id)
+          b = min(id, 2) + max(id, 3)
+          c = clamp(id * 10, 5, 25)
+          d = floor(id / 2) + ceil(-0.5) + abs(-2)
+        }
+        state A initial { led black on tick { do compute } }
+        state B { led red on tick { do compute } }
+        transition t: A -> B when id == 1 or id == 3
+        stop never
+    """)
+    run = start(prog, 5)
+    run.step(quiet(5), np.ones(5, bool))
+    want_a = [abs(1.5 - i) for i in range(5)]
+    want_b = [min(i, 2) + max(i, 3) for i in range(5)]
+    want_c = [min(max(i * 10, 5), 25) for i in range(5)]
+    want_d = [i // 2 + 0 + 2 for i in range(5)]
+    assert run.vars["a"].tolist() == want_a and run.vars["b"].tolist() == want_b
+    assert run.vars["c"].tolist() == want_c and run.vars["d"].tolist() == want_d
+    assert [prog.state_names[s] for s in run.state] == ["A", "B", "A", "B", "A"]

@@ -517,6 +517,8 @@ class Program:
 
     def _call(self, e: m.Call, message: bool):
         spec = catalogue.PRIMITIVES[e.name]
+        if not message and e.name in _ELEMENTWISE:
+            return self._elementwise(e, spec)
         impl = primitives.IMPLEMENTATIONS[e.name]
         arg_fns = {}
         if spec.kind == "sender":  # inside a predicate: the sender of each message row
@@ -590,6 +592,19 @@ class Program:
             return per_message
         return lambda run, idx: whole(run, idx)[idx]
 
+    def _elementwise(self, e: m.Call, spec):
+        """An arithmetic primitive that works number by number (``abs``, ``min``, ...), as an
+        operator is: on the robots asked about alone, its arguments evaluated for them (the
+        values the primitive gives for every robot, at a fraction of the calls)."""
+        fn = _ELEMENTWISE[e.name]
+        operands = [self._expr(e.args[a.name]) for a in spec.args]
+
+        def elementwise(run, sel):
+            values = fn(*(np.asarray(x(run, sel), dtype=np.float64) for x in operands))
+            return values if values.shape == sel.shape else np.full(sel.shape, values)
+
+        return elementwise
+
     def _actions(self, actions):
         compiled = [self._action(a) for a in actions]
         if not compiled:
@@ -659,6 +674,13 @@ class Program:
     def start(self, n: int, seed: int, ctx) -> Run:
         return Run(self, n, seed, ctx)
 
+
+# Primitives computed number by number with results exact in IEEE arithmetic (no library
+# routine whose last bit could depend on how many numbers it is given at once).
+_ELEMENTWISE = {
+    "abs": np.abs, "min": np.minimum, "max": np.maximum, "floor": np.floor, "ceil": np.ceil,
+    "clamp": lambda x, low, high: np.minimum(np.maximum(x, low), high),
+}
 
 IEEE = {"divide": "ignore", "over": "ignore", "invalid": "ignore"}
 """A controller's arithmetic is IEEE's: ``exp`` of a large number is inf, ``inf - inf`` NaN
