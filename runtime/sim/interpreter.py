@@ -745,22 +745,23 @@ def _chain(e, op: str):
         yield e
 
 
+def _made_of(e, leaf) -> bool:
+    """Whether every leaf of ``e`` (a constant, a reference, a call) passes ``leaf``, through
+    its operators and conditionals (a `let` does not)."""
+    if isinstance(e, m.Unary):
+        return _made_of(e.operand, leaf)
+    if isinstance(e, m.Binary):
+        return _made_of(e.left, leaf) and _made_of(e.right, leaf)
+    if isinstance(e, m.Cond):
+        return all(_made_of(x, leaf) for x in (e.condition, e.then, e.otherwise))
+    return isinstance(e, m.Const | m.Ref | m.Call) and leaf(e)
+
+
 def _said_by_sender(e) -> bool:
     """Whether a message predicate's operand reads only what each message itself carries: the
     sender's fields, its range, constants and parameters (no receiver's value, no primitive)."""
-    if isinstance(e, m.Const):
-        return True
-    if isinstance(e, m.Ref):
-        return e.scope in ("received", "param")
-    if isinstance(e, m.Call):
-        return e.name == "sender.range"
-    if isinstance(e, m.Unary):
-        return _said_by_sender(e.operand)
-    if isinstance(e, m.Binary):
-        return _said_by_sender(e.left) and _said_by_sender(e.right)
-    if isinstance(e, m.Cond):
-        return all(_said_by_sender(x) for x in (e.condition, e.then, e.otherwise))
-    return False
+    return _made_of(e, lambda x: isinstance(x, m.Const) or (isinstance(x, m.Ref) and x.scope in ("received", "param"))
+                    or (isinstance(x, m.Call) and x.name == "sender.range"))
 
 
 def _row_bools(value, run, sel) -> np.ndarray:
@@ -783,17 +784,7 @@ def _keeps_site_state(*branches) -> bool:
 
 def _static(e) -> bool:
     """Whether ``e`` is known before the run starts: constants and parameters only."""
-    if isinstance(e, m.Const):
-        return True
-    if isinstance(e, m.Ref):
-        return e.scope == "param"
-    if isinstance(e, m.Unary):
-        return _static(e.operand)
-    if isinstance(e, m.Binary):
-        return _static(e.left) and _static(e.right)
-    if isinstance(e, m.Cond):
-        return _static(e.condition) and _static(e.then) and _static(e.otherwise)
-    return False
+    return _made_of(e, lambda x: isinstance(x, m.Const) or (isinstance(x, m.Ref) and x.scope == "param"))
 
 
 class Run:
