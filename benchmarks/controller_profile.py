@@ -8,9 +8,11 @@ around each compiled part), and lists the parts of the control step by the time 
 `every tick`, each state's transition guards (`Exploring: guard e`), the actions of a transition
 that fired (`then e`), the hooks (`on entry`, `on tick`, `on exit`), its `led` and `move`. The
 rest of the step (grouping robots by state, the wheels, encoding the messages) is one line, and
-the world's phases (physics, sensing, ...) are beside it. A query several parts share (a sensor
-reading, a message field decoded for the tick) is computed once a tick and paid by the first
-part that asks for it.
+the world's phases (physics, sensing, ...) are beside it. A line sums the time in the
+primitives (sensor queries, motions, arithmetic; each with the arguments it evaluates), the
+dearest named: the rest of the interpreter's time is the glue around them. A query several
+parts share (a sensor reading, a message field decoded for the tick) is computed once a tick
+and paid by the first part that asks for it.
 """
 
 from __future__ import annotations
@@ -32,12 +34,29 @@ from runtime.sim.interpreter import Program, Run  # noqa: E402
 
 
 class _Clock:
-    """Seconds and calls per part of the control step."""
+    """Seconds and calls per part of the control step, and per primitive."""
 
     def __init__(self):
         self.seconds: dict[str, float] = defaultdict(float)
         self.calls: Counter = Counter()
         self.messages = 0  # received, summed over the ticks
+        self.primitive_seconds: dict[str, float] = defaultdict(float)
+        self._depth = 0  # primitives evaluated inside another's arguments are the outer one's
+
+    def wrap_primitive(self, name: str, fn):
+        seconds, clock = self.primitive_seconds, time.perf_counter
+
+        def timed(run, sel):
+            self._depth += 1
+            t = clock()
+            try:
+                return fn(run, sel)
+            finally:
+                self._depth -= 1
+                if self._depth == 0:
+                    seconds[name] += clock() - t
+
+        return timed
 
     def wrap(self, label: str, fn):
         if fn is None:
@@ -73,6 +92,9 @@ def _profiled(clock: _Clock):
                                    clock.wrap(f"{name}: then {self.labels[t]}", actions))
                                   for t, guard, actions in cs.transitions]
             self.every_tick = clock.wrap("every tick", self.every_tick)
+
+        def _call(self, e, message):
+            return clock.wrap_primitive(e.name, super()._call(e, message))
 
     return Profiled
 
@@ -119,6 +141,12 @@ def report(result, clock: _Clock, step_seconds: float, top: int) -> str:
         lines.append(line(rest, sum(clock.calls[k] for k, _ in parts[top:]), f"({len(parts) - top} more parts)"))
     # every part runs inside a step and none inside another, so the parts add up
     lines.append(line(step_seconds - sum(clock.seconds.values()), "", "rest of the step (groups, wheels, messages)"))
+    prims = sorted(clock.primitive_seconds.items(), key=lambda kv: -kv[1])
+    total = sum(clock.primitive_seconds.values())
+    share = 100 * total / step_seconds if step_seconds else 0.0
+    lines.append(f"primitives (with what their arguments evaluate): {1000 * total / ticks:.3f} ms per tick, "
+                 f"{share:.0f}% of the interpreter; the dearest: "
+                 + ", ".join(f"{name} {1000 * v / ticks:.3f}" for name, v in prims[:6]))
     lines.append(f"messages received: {clock.messages / (ticks * result.robots):.1f} per robot per tick "
                  "(each message predicate runs over them)")
     world = ", ".join(f"{k} {1000 * v / ticks:.3f}" for k, v in result.timings.items() if k != "interpreter")

@@ -640,8 +640,9 @@ def test_spells_are_the_runs_of_frames_in_a_state_per_robot(bench_script):
 
 def test_the_controller_profile_times_every_part_of_the_step_and_leaves_the_run_as_it_was(bench_script):
     """benchmarks/controller_profile.py: the parts it lists are the states' guards, hooks, LEDs
-    and motions and `every tick`, they add up to no more than the steps, and the trial is the
-    one `simulate` runs without the clock (the same final states and transitions)."""
+    and motions and `every tick`, they (and the primitives) add up to no more than the steps,
+    and the trial is the one `simulate` runs without the clock (the same final states and
+    transitions)."""
     profiler = bench_script("controller_profile")
     graph = fsmlang.load(REPO / "behaviors" / "subgoal.fsm")
     arena = load_arena("open1")
@@ -657,4 +658,8 @@ def test_the_controller_profile_times_every_part_of_the_step_and_leaves_the_run_
     assert "subgoal @ open1, 20 robots, seed 3: 60 ticks" in text
     assert "more parts)" in text and "rest of the step" in text
     assert clock.messages > 0 and "messages received: " in text
+    # the primitives' clock: outermost calls only, so they too add up to no more than the steps
+    assert {"received.any", "diffuse", "wander"} <= set(clock.primitive_seconds)
+    assert 0 < sum(clock.primitive_seconds.values()) <= step_seconds
+    assert "primitives (with what their arguments evaluate): " in text
     assert sim.Program.__name__ == "Program"  # the clock's Program is gone: later runs are plain
