@@ -5,6 +5,7 @@ markers. Other sections are left as they are.
     python benchmarks/results.py                  # the quick sections: main, arenas, check, bench
     python benchmarks/results.py main bench       # only these
     python benchmarks/results.py profile          # the main job's step, part by part
+    python benchmarks/results.py speedup --base REV  # the bench, alternating with commit REV's
     python benchmarks/results.py table3 faults    # the sweeps: 240, 80 and 80 trials, long
     python benchmarks/results.py success100       # 160 trials at 100 robots, long
     python benchmarks/results.py allocation       # success100's pairs, from their stored first finds
@@ -50,6 +51,7 @@ TITLES = {
     "bench": "Simulator throughput",
     "profile": "Where a controller's time goes",
     "cpu": "Kernels for a generic CPU or for this one",
+    "speedup": "This version against an earlier one",
     "table3": "The paper's Table III",
     "success100": "Success at 100 robots: 10 trials per arena",
     "allocation": "How much task allocation could save",
@@ -269,6 +271,59 @@ def cpu() -> str:
     return section(commands, table(headers, rows), note)
 
 
+# --base: the commit the `speedup` section measures this checkout against
+BASE = None
+SPEEDUP_RUNS = 5
+SPEEDUP_BENCH = ["bench", "--robots", "100,1000", "--ticks", "600", "--json"]
+
+
+def speedup() -> str:
+    """The bench of this checkout against the --base commit's, on one numba thread,
+    alternating between the two, SPEEDUP_RUNS times each: the machine's swings from minute to
+    minute fall on both (a figure measured at another time is not comparable)."""
+    import statistics
+
+    if BASE is None:
+        sys.exit("the speedup section needs --base REV: the commit to measure this checkout against")
+    argv = SPEEDUP_BENCH
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp) / "base"
+        if subprocess.run(["git", "worktree", "add", "--detach", str(base), BASE], cwd=ROOT,
+                          capture_output=True, text=True).returncode:
+            sys.exit(f"cannot check out {BASE!r} (git worktree add): is it a commit of this repository?")
+        short = _git("rev-parse", "--short", BASE)
+        trees = [(f"{short} (--base)", base), ("this checkout", ROOT)]
+        figures: dict = {}
+        try:
+            for _ in range(SPEEDUP_RUNS):
+                for name, tree in trees:
+                    print(f"$ ({name}) NUMBA_NUM_THREADS=1 fsmlang {' '.join(argv)}", file=sys.stderr, flush=True)
+                    done = subprocess.run([sys.executable, "-m", "fsmlang.cli", *argv], cwd=tree, text=True,
+                                          env=dict(env, PYTHONPATH=str(tree)), stdout=subprocess.PIPE)
+                    if done.returncode:
+                        sys.exit(f"the bench of {name} failed with exit status {done.returncode}")
+                    for r in json.loads(done.stdout):
+                        ms = r["ms_per_tick"]
+                        figures.setdefault((r["robots"], name), []).append(
+                            (r["real_time_factor"], ms["interpreter"], ms["physics"]))
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, capture_output=True)
+    rows = []
+    for (robots, name), runs in sorted(figures.items(), key=lambda kv: (kv[0][0], kv[0][1] != trees[0][0])):
+        rate, interp, physics = (statistics.median(x[i] for x in runs) for i in range(3))
+        rows.append([robots, name, len(runs), f"{rate:.2f}", f"{interp:.3f}", f"{physics:.3f}",
+                     " ".join(f"{x[0]:.1f}" for x in runs)])
+    headers = ["robots", "code", "runs", "× real time (median)", "interpreter (ms/tick, median)",
+               "physics (ms/tick, median)", "× real time, each run"]
+    commands = [f"git worktree add --detach /tmp/base {short}",
+                f"NUMBA_NUM_THREADS=1 fsmlang {' '.join(argv)}   # here, and in /tmp/base with "
+                f"PYTHONPATH=/tmp/base: alternating, {SPEEDUP_RUNS} times each"]
+    note = ("The same bench as the throughput section's, for two versions of the code side by side. "
+            "Physics (pymunk) is the same code in both: its spread between runs is the machine's.")
+    return section(commands, table(headers, rows), note)
+
+
 # --stored: the sweep sections report what their folders hold and run no new trial (a sweep
 # stopped part way, as it stands; its table says how many trials it has).
 STORED = False
@@ -389,6 +444,7 @@ def _figure(v) -> str:
 
 
 SECTIONS = {"main": main_job, "arenas": arenas, "check": check, "bench": bench, "profile": profile, "cpu": cpu,
+            "speedup": speedup,
             "table3": table3, "success100": success100, "allocation": allocation, "faults": faults,
             "library": library}
 
@@ -431,9 +487,10 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"any of {', '.join(SECTIONS)} (default: {' '.join(QUICK)})")
     ap.add_argument("--stored", action="store_true",
                     help="sweep sections: report the trials stored so far, run none (--limit 0)")
+    ap.add_argument("--base", metavar="REV", help="speedup: the commit to measure this checkout against")
     args = ap.parse_args(argv)
-    global STORED
-    STORED = args.stored
+    global STORED, BASE
+    STORED, BASE = args.stored, args.base
     chosen = args.sections or QUICK
     unknown = [s for s in chosen if s not in SECTIONS]
     if unknown:

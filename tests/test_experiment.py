@@ -663,3 +663,21 @@ def test_the_controller_profile_times_every_part_of_the_step_and_leaves_the_run_
     assert 0 < sum(clock.primitive_seconds.values()) <= step_seconds
     assert "primitives (with what their arguments evaluate): " in text
     assert sim.Program.__name__ == "Program"  # the clock's Program is gone: later runs are plain
+
+
+@pytest.mark.slow
+def test_the_speedup_section_runs_the_bench_of_both_versions_in_turn(bench_script, monkeypatch):
+    """benchmarks/results.py speedup --base REV: the bench in a checkout of REV and in this
+    one, alternating, a row of medians for each version and swarm size; a REV that is no
+    commit is one line, not a traceback."""
+    results = bench_script("results")
+    monkeypatch.setattr(results, "SPEEDUP_RUNS", 2)
+    monkeypatch.setattr(results, "SPEEDUP_BENCH", ["bench", "--robots", "8", "--ticks", "3", "--json"])
+    monkeypatch.setattr(results, "BASE", "HEAD")
+    text = results.speedup()
+    rows = [line for line in text.splitlines() if line.startswith("| 8 |")]
+    assert len(rows) == 2 and "(--base) | 2 |" in rows[0] and "this checkout | 2 |" in rows[1], text
+    assert all(len(row.split("|")[-2].split()) == 2 for row in rows)  # each run's rate
+    monkeypatch.setattr(results, "BASE", "no-such-commit")
+    with pytest.raises(SystemExit, match="cannot check out 'no-such-commit'"):
+        results.speedup()
