@@ -586,7 +586,7 @@ class Program:
 
         if message:
             def per_message(run, sel):
-                receivers = run.percepts.msg_receiver[sel]
+                receivers = run.percepts.receiver_index[sel]
                 return whole(run, run.everyone)[receivers]
 
             return per_message
@@ -936,7 +936,7 @@ class Run:
         value for every row, gathered once per tick and version of what it reads, which
         the message predicates of the tick share."""
         values = getattr(self, table)[name]
-        receiver = self.percepts.msg_receiver
+        receiver = self.percepts.receiver_index
         if not isinstance(sel, slice):
             return values[receiver[sel]]
         version = _local_key(name) if table == "locals" else name

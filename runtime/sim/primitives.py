@@ -449,7 +449,7 @@ def _msg_mask(ctx: Context, where=None, within=None) -> np.ndarray:
     if within is not None:
         w = np.asarray(within, dtype=np.float64)
         if w.ndim:
-            w = w[p.msg_receiver]
+            w = w[p.receiver_index]
         mask = mask & (p.msg_range <= w)
     return mask
 

@@ -214,9 +214,15 @@ class Percepts:
         return self.msg_sender.astype(np.intp)
 
     @cached_property
+    def receiver_index(self) -> np.ndarray:
+        """(M,) intp: ``msg_receiver`` as numpy indexes with (a gather by int32 indexes casts
+        them first, and costs several times as much)."""
+        return self.msg_receiver.astype(np.intp)
+
+    @cached_property
     def blob_receiver(self) -> np.ndarray:
-        """(B,) int32: the receiver of each blob."""
-        return np.repeat(np.arange(self.n, dtype=np.int32), np.diff(self.blob_start))
+        """(B,) intp: the receiver of each blob (an index, see receiver_index)."""
+        return np.repeat(np.arange(self.n, dtype=np.intp), np.diff(self.blob_start))
 
     @classmethod
     def build(cls, n: int, *, position=None, heading=None, proximity=None, light=None,
