@@ -760,8 +760,12 @@ def _made_of(e, leaf) -> bool:
 def _said_by_sender(e) -> bool:
     """Whether a message predicate's operand reads only what each message itself carries: the
     sender's fields, its range, constants and parameters (no receiver's value, no primitive)."""
-    return _made_of(e, lambda x: isinstance(x, m.Const) or (isinstance(x, m.Ref) and x.scope in ("received", "param"))
-                    or (isinstance(x, m.Call) and x.name == "sender.range"))
+    def leaf(x) -> bool:
+        if isinstance(x, m.Ref):
+            return x.scope in ("received", "param")
+        return isinstance(x, m.Const) or x.name == "sender.range"
+
+    return _made_of(e, leaf)
 
 
 def _row_bools(value, run, sel) -> np.ndarray:
