@@ -70,13 +70,14 @@ def fsmlang() -> str:
     return str(script) if script.exists() else "fsmlang"
 
 
-def run(argv: list[str], env: dict | None = None, stderr: bool = False) -> tuple[str, float]:
-    """Run a command from the repository root; its stdout (and its stderr after it, with
-    ``stderr``: shown here too) and its wall time in seconds."""
+def run(argv: list[str], env: dict | None = None, stderr: bool = False,
+        cwd: Path = ROOT) -> tuple[str, float]:
+    """Run a command from the repository root (or ``cwd``); its stdout (and its stderr after
+    it, with ``stderr``: shown here too) and its wall time in seconds."""
     shown = " ".join(["fsmlang" if a == fsmlang() else a for a in argv])
-    print(f"$ {shown}", file=sys.stderr, flush=True)
+    print(f"$ {shown}" + ("" if cwd == ROOT else f"   (in {cwd})"), file=sys.stderr, flush=True)
     start = time.perf_counter()
-    done = subprocess.run(argv, cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True,
+    done = subprocess.run(argv, cwd=cwd, env=env, stdout=subprocess.PIPE, text=True,
                           stderr=subprocess.PIPE if stderr else None)
     wall = time.perf_counter() - start
     if stderr:
@@ -298,22 +299,20 @@ def speedup() -> str:
         try:
             for _ in range(SPEEDUP_RUNS):
                 for name, tree in trees:
-                    print(f"$ ({name}) NUMBA_NUM_THREADS=1 fsmlang {' '.join(argv)}", file=sys.stderr, flush=True)
-                    done = subprocess.run([sys.executable, "-m", "fsmlang.cli", *argv], cwd=tree, text=True,
-                                          env=dict(env, PYTHONPATH=str(tree)), stdout=subprocess.PIPE)
-                    if done.returncode:
-                        sys.exit(f"the bench of {name} failed with exit status {done.returncode}")
-                    for r in json.loads(done.stdout):
+                    out, _ = run([fsmlang(), *argv], dict(env, PYTHONPATH=str(tree)), cwd=tree)
+                    for r in json.loads(out):
                         ms = r["ms_per_tick"]
                         figures.setdefault((r["robots"], name), []).append(
                             (r["real_time_factor"], ms["interpreter"], ms["physics"]))
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, capture_output=True)
     rows = []
-    for (robots, name), runs in sorted(figures.items(), key=lambda kv: (kv[0][0], kv[0][1] != trees[0][0])):
-        rate, interp, physics = (statistics.median(x[i] for x in runs) for i in range(3))
-        rows.append([robots, name, len(runs), f"{rate:.2f}", f"{interp:.3f}", f"{physics:.3f}",
-                     " ".join(f"{x[0]:.1f}" for x in runs)])
+    for robots in sorted({robots for robots, _ in figures}):
+        for name, _ in trees:
+            runs = figures[robots, name]
+            rate, interp, physics = (statistics.median(x[i] for x in runs) for i in range(3))
+            rows.append([robots, name, len(runs), f"{rate:.2f}", f"{interp:.3f}", f"{physics:.3f}",
+                         " ".join(f"{x[0]:.1f}" for x in runs)])
     headers = ["robots", "code", "runs", "× real time (median)", "interpreter (ms/tick, median)",
                "physics (ms/tick, median)", "× real time, each run"]
     commands = [f"git worktree add --detach /tmp/base {short}",

@@ -393,9 +393,7 @@ class Program:
                         if (isinstance(taken, np.ndarray) and taken.shape == cv.shape + shape
                                 and taken.dtype == (np.bool_ if e.type == "bool" else np.float64)):
                             return taken
-                        other = (b if held else a)(run, sel)
-                        then, otherwise = (taken, other) if held else (other, taken)
-                        return np.where(cv[:, None] if vector else cv, then, otherwise)
+                        # else (a constant, say: cheap) both branches below, for np.where's type
                 if lazy and cv.dtype == np.bool_ and cv.shape == sel.shape:
                     then, otherwise = a(run, sel[cv]), b(run, sel[~cv])
                     out = np.empty(cv.shape, dtype=np.result_type(then, otherwise))
