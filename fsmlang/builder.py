@@ -140,7 +140,7 @@ class Builder(Expressions):
     # ---- the whole graph -----------------------------------------------------------------------
     def build(self, path: str, text: str) -> Compiled:
         module, decls = self.includes.collect(path, text)
-        if module is None:
+        if module is None or self.includes.unread:  # an include not read: see Includes.unread
             return Compiled(None, self.diags, self.sources, self.usage)
         header = module.header
         if header is not None and header.kind == "fragment":

@@ -14,6 +14,7 @@ project (by ``..`` or a link), is E105, and nothing of that file is read or show
 
 from __future__ import annotations
 
+import difflib
 import os
 from pathlib import Path
 
@@ -66,6 +67,16 @@ def _shown(p: Path) -> str:
         return os.path.normpath(p)
 
 
+def _nearest(path: Path) -> str:
+    """A hint naming the file beside ``path`` whose name is nearest to its (a typo), if any."""
+    try:
+        names = [p.name for p in path.parent.iterdir() if p.suffix == ".fsm" and p.is_file()]
+    except OSError:
+        return ""
+    close = difflib.get_close_matches(path.name, names, n=1, cutoff=0.6)
+    return f"did you mean `{close[0]}` (in {_shown(path.parent)})?" if close else ""
+
+
 class Includes:
     """Collects the declarations of a behaviour's files; ``sources`` maps each file read to its
     text, ``diags`` gathers the problems found on the way."""
@@ -75,9 +86,17 @@ class Includes:
         self.sources = sources
         self.included: set[Path] = set()  # every file read so far, resolved
         self.root: Path | None = None
+        # includes not read (refused, missing, unparsable): the names they declare are unknown,
+        # so the behaviour is not checked further (every use of them would be one more error)
+        self.unread = 0
 
     def error(self, code: str, message: str, span: s.Span, hint: str = "") -> None:
         self.diags.append(Diagnostic(code, message, span, hint))
+
+    def unreadable(self, message: str, span: s.Span, hint: str) -> None:
+        """An include not read: E105, and the behaviour is checked no further."""
+        self.unread += 1
+        self.error("E105", message, span, hint)
 
     def collect(self, path: str, text: str) -> tuple[s.Module | None, list]:
         """Parse the entry file ``path`` and return its module and its declarations with the
@@ -97,8 +116,8 @@ class Includes:
             elif not isinstance(decl, s.Include):
                 out.append(decl)
             elif depth >= MAX_INCLUDE_DEPTH:
-                self.error("E105", f"includes nested more than {MAX_INCLUDE_DEPTH} deep", decl.span,
-                           "include the fragments from one file instead of in a chain")
+                self.unreadable(f"includes nested more than {MAX_INCLUDE_DEPTH} deep", decl.span,
+                                "include the fragments from one file instead of in a chain")
             else:
                 included = self._include(decl)
                 if included:
@@ -125,21 +144,21 @@ class Includes:
     def _include(self, decl: s.Include) -> list | None:
         """The declarations of the file ``decl`` names, or None with an E105 said."""
         if "\x00" in decl.path or not decl.path.strip():
-            self.error("E105", "not a file name", decl.span, 'write a path like "common/part.fsm"')
+            self.unreadable("not a file name", decl.span, 'write a path like "common/part.fsm"')
             return None
         if os.path.isabs(decl.path):
-            self.error("E105", f"`{decl.path}` is an absolute path", decl.span,
-                       "include paths are relative to this file, inside its project")
+            self.unreadable(f"`{decl.path}` is an absolute path", decl.span,
+                            "include paths are relative to this file, inside its project")
             return None
         joined = Path(os.path.abspath(decl.span.path)).parent / decl.path
         try:
             resolved = joined.resolve()
         except (OSError, RuntimeError) as err:  # a loop of links
-            self.error("E105", f"cannot follow `{decl.path}`: {err}", decl.span, "")
+            self.unreadable(f"cannot follow `{decl.path}`: {err}", decl.span, "")
             return None
         if not resolved.is_relative_to(self.root):
-            self.error("E105", f"`{decl.path}` is outside this behaviour's project ({_shown(self.root)})",
-                       decl.span, "include only files inside the project folder")
+            self.unreadable(f"`{decl.path}` is outside this behaviour's project ({_shown(self.root)})",
+                            decl.span, "include only files inside the project folder")
             return None
         target = _shown(resolved)
         if resolved in self.included or target in self.sources:
@@ -149,7 +168,10 @@ class Includes:
         try:
             text = read_source(target)
         except ReadError as err:
-            self.error("E105", str(err), decl.span, "the path is relative to this file")
+            self.unreadable(str(err), decl.span, _nearest(joined) or "the path is relative to this file")
             return None
         module, decls = self._file(target, text)
-        return decls if module is not None else None
+        if module is None:
+            self.unread += 1  # its syntax errors are said
+            return None
+        return decls

@@ -62,6 +62,39 @@ def test_a_fragment_moves_as_the_let_of_the_behaviour_that_includes_it(capsys, t
     assert code == 1 and "part.fsm:4:8: E204 `outward` is not defined" in out
 
 
+# What an unread include would have declared is unknown: every use of it would be one more
+# error (a misspelt include of the paper's fragment gave 75), so the behaviour is checked no
+# further than its includes.
+USES_THE_PART = ('behavior b\ninclude "../common/part.fsm"\nstate A initial {\n  led red\n  move outward * gap\n}\n'
+                 "state B terminal {\n  led blue\n}\ntransition go: A -> B when on_nest\n")
+
+
+def test_a_misspelt_include_is_one_error_naming_the_file_meant(capsys, tmp_path):
+    root = project(tmp_path)
+    (root / "common").mkdir()
+    (root / "common" / "part.fsm").write_text("fragment part\nparam gap = 5cm/s\nlet outward = forward\n")
+    path = root / "behaviors" / "main.fsm"
+    path.write_text(USES_THE_PART.replace("part.fsm", "prat.fsm"))
+    code, out = check(capsys, path)
+    assert code == 1 and out.count(": E") == 1 and "E105" in out, out
+    assert "did you mean `part.fsm`" in out and "1 error" in out
+    path.write_text(USES_THE_PART.replace("part.fsm", "other.fsm"))  # nothing like it: the plain hint
+    code, out = check(capsys, path)
+    assert out.count(": E") == 1 and "did you mean" not in out and "relative to this file" in out
+    path.write_text(USES_THE_PART)
+    assert check(capsys, path) == (0, "1 file, no problems\n")
+
+
+def test_an_include_with_a_syntax_error_reports_that_error_alone(capsys, tmp_path):
+    root = project(tmp_path)
+    (root / "common").mkdir()
+    (root / "common" / "part.fsm").write_text("fragment part\nparam gap = = 5cm/s\nlet outward = forward\n")
+    path = root / "behaviors" / "main.fsm"
+    path.write_text(USES_THE_PART)
+    code, out = check(capsys, path)
+    assert code == 1 and out.count(": E") == 1 and "part.fsm:2:" in out, out
+
+
 def test_an_absolute_path_is_refused_and_nothing_of_it_is_shown(capsys, tmp_path):
     secret = tmp_path / "secret.fsm"
     secret.write_text(SECRET)
