@@ -269,6 +269,10 @@ PRIMITIVES: dict[str, Primitive] = {
         _p("go_to", "motion", [("x", "length"), ("y", "length")], "vector",
            "Toward the arena point (x, y), by the positioning sensor; zero at it. With a point the "
            "robot stored (`position.x`, `position.y`), it takes the robot back to where it was."),
+        _p("go_to_around", "motion", [("x", "length"), ("y", "length"), ("side", "number")], "vector",
+           "Toward the arena point (x, y) as `go_to`, around obstacles: a robot that meets an "
+           "obstacle on the way follows its boundary (the sides as `toward_light_around`) until "
+           "it is 2 % nearer the point than where it met it (a Bug algorithm).", per_site=True),
         _p("forward", "motion", [], "vector", "Straight ahead (unit vector)."),
         _p("direction", "query", [("v", "motion")], "vector",
            "v scaled to unit length (zero stays zero): move direction(v) * 5cm/s goes along v at 5 cm/s."),

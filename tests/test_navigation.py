@@ -1,6 +1,7 @@
-"""Bug-style navigation along the light's field (`toward_light_around`, `away_from_light_around`):
-the boundary-following rule on hand-built percepts, and robots trapped behind an obstacle that get
-home with it where the plain potential field keeps them there."""
+"""Bug-style navigation along the light's field (`toward_light_around`, `away_from_light_around`)
+and toward a point (`go_to_around`): the boundary-following rule on hand-built percepts, and
+robots trapped behind an obstacle that get home (or to the point) with it where the plain
+potential field (or the straight line) keeps them there."""
 
 from __future__ import annotations
 
@@ -110,6 +111,31 @@ def test_away_from_the_light_around_is_the_mirror():
     assert v[0] == pytest.approx([-1.0, 0.0])
 
 
+def _to_point(tick, proximity, position, point=(2.0, 0.0), state=None, side=1.0):
+    p = Percepts.build(1, position=[position], proximity=proximity, light=np.zeros((1, 24)))
+    ctx = Context(percepts=p, tick=tick, seed=1, n=1, ticks_in_state=np.array([5]),
+                  state={} if state is None else state)
+    return IMPLEMENTATIONS["go_to_around"](ctx, x=point[0], y=point[1], side=side, stream=4)
+
+
+def test_go_to_around_heads_for_the_point_where_the_way_is_clear_and_stops_at_it():
+    clear = np.zeros((1, 24))
+    assert _to_point(0, clear, (0.0, 0.0))[0] == pytest.approx([1.0, 0.0])
+    assert _to_point(0, clear, (0.0, 0.0), point=(0.0, -3.0))[0] == pytest.approx([0.0, -1.0], abs=1e-12)
+    assert _to_point(0, clear, (2.0, 0.0))[0].tolist() == [0.0, 0.0]  # there
+
+
+def test_go_to_around_follows_a_wall_until_it_is_nearer_the_point_than_where_it_met_it():
+    state, clear = {}, np.zeros((1, 24))
+    # the wall between the robot (2 m from the point) and the point: along it, wall on the left
+    assert _to_point(0, WALL_AHEAD, (0.0, 0.0), state=state)[0] == pytest.approx([0.0, -1.0], abs=1e-12)
+    # the wall out of sight, no nearer (it slid sideways): turn toward the side, not the point
+    v = _to_point(1, clear, (0.0, -0.5), state=state)[0]
+    assert not v == pytest.approx(_to_point(1, clear, (0.0, -0.5))[0])
+    # clear, and 10 % nearer than where it met the wall: leave it for the point
+    assert _to_point(2, clear, (0.2, 0.0), state=state)[0] == pytest.approx([1.0, 0.0])
+
+
 # A pocket: a box hangs from the top wall between the robots and the light; the robots start
 # in the corner behind it, where the light's field pushes them into the box.
 POCKET = {
@@ -153,3 +179,35 @@ def test_robots_behind_an_obstacle_get_home_around_it_far_more_often_than_by_the
 
     bug, plain = home("toward_light_around(side) + 0.3 * diffuse"), home("toward_light + diffuse + 1.5 * slide(side)")
     assert bug >= 20 and plain <= 14, (bug, plain)  # of 24
+
+
+GO_TO = """
+behavior reach "go to a point behind an obstacle"
+var side = 1
+state Go initial "toward the point" {{
+  led cyan
+  move {move}
+  on entry {{ side = if chance(0.5) then 1 else -1 }}
+}}
+state There terminal "at the point" {{ led white move hold }}
+transition a "there": Go -> There when abs(position.x - 2.5m) < 30cm and abs(position.y - 3m) < 30cm
+"""
+
+
+@pytest.mark.slow
+def test_robots_behind_an_obstacle_reach_a_point_around_it_far_more_often_than_by_the_straight_line(tmp_path):
+    """Six robots behind the box, the point on its other side (the straight line runs into the
+    box), four seeds, 4,000 ticks: `go_to_around` against `go_to` with sliding."""
+    from runtime.sim.simulate import simulate
+
+    def reach(move):
+        path = tmp_path / "reach.fsm"
+        path.write_text(GO_TO.format(move=move))
+        compiled = load(path)
+        assert compiled.ok, compiled.diagnostics
+        return sum(simulate(compiled.graph, arena_from_dict(POCKET), 6, seed, max_ticks=4000).summary()
+                   ["state_counts"]["There"] for seed in (1, 2, 3, 4))
+
+    bug = reach("go_to_around(2.5m, 3m, side) + 0.3 * diffuse")
+    straight = reach("go_to(2.5m, 3m) + diffuse + 1.5 * slide(side)")
+    assert bug >= 20 and straight <= 14, (bug, straight)  # of 24

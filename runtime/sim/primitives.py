@@ -569,14 +569,15 @@ def away_from_light(ctx: Context) -> np.ndarray:
     return -_light_vector(ctx)
 
 
-# Bug-style navigation along the light's field (after Lumelsky and Stepanov's Bug algorithms).
-# Each robot keeps, per call site, whether it is following an obstacle's boundary and how far up
-# (or down) the field it was when it met the obstacle: it leaves the boundary only once it is
-# better off than there, so it cannot circle in a potential-field trap. A robot that has lost
-# the boundary (rounding a convex corner) turns toward its side for at most LOST_TICKS ticks.
-# The side is the caller's (side > 0 left, < 0 right); side 0 takes the side the field leans
-# toward along the obstacle where the robot meets it (the less-bad way, as a plain potential
-# field would slide), kept until it leaves the boundary.
+# Bug-style navigation (after Lumelsky and Stepanov's Bug algorithms), up or down the light's
+# field or toward a point of the arena. Each robot keeps, per call site, whether it is following
+# an obstacle's boundary and how far along the field it was when it met the obstacle (the
+# light's sum; its distance to the point): it leaves the boundary only once it is better off than
+# there, so it cannot circle in a potential-field trap. A robot that has lost the boundary
+# (rounding a convex corner) turns toward its side for at most LOST_TICKS ticks. The side is the
+# caller's (side > 0 left, < 0 right); side 0 takes the side the field leans toward along the
+# obstacle where the robot meets it (the less-bad way, as a plain potential field would slide),
+# kept until it leaves the boundary.
 AROUND_MARGIN = 0.02  # leave the boundary 2 % up (or down) the field from where it was met
 AROUND_BLOCKED = 0.5  # the field points into the obstacle: cos(angle) above this
 AROUND_TURN = math.radians(60.0)  # heading toward the boundary's side when it is lost
@@ -614,7 +615,9 @@ def _ray_sums_of_static(ctx: Context) -> tuple[np.ndarray, np.ndarray]:
 _TURN_X, _TURN_Y = (np.ascontiguousarray(c) for c in _unit(np.array([-AROUND_TURN, AROUND_TURN])).T)
 
 
-def _around_light(ctx: Context, sign: float, side, stream: int) -> np.ndarray:
+def _around(ctx: Context, field: np.ndarray, progress: np.ndarray, sign: float, side, stream: int) -> np.ndarray:
+    """The Bug rule (``kernels.around``) along ``field`` (N, 2, robot frame), with ``progress``
+    (N,) how far along it each robot is, both taken with ``sign``."""
     key = ("around", stream)
     st = ctx.state.get(key)
     if st is None or len(st["following"]) != ctx.n:
@@ -624,19 +627,22 @@ def _around_light(ctx: Context, sign: float, side, stream: int) -> np.ndarray:
     update = st["tick"] != ctx.tick  # the boundary-following state moves on once per tick
     st["tick"] = ctx.tick
     side = np.ascontiguousarray(_per_robot(side, ctx.n))
-    light_sum = _per_percepts(ctx, "light_sum", _light_sum)
-    return kernels.around_light(
-        *_static_sums(ctx), _light_vector(ctx), light_sum, float(sign), side,
+    return kernels.around(
+        *_static_sums(ctx), field, progress, float(sign), side,
         ctx.ticks_in_state > 0,  # a new state starts afresh
         update, st["following"], st["hit"], st["lost"], st["lean"], AROUND_BLOCKED, AROUND_MARGIN,
         LOST_TICKS, _TURN_X, _TURN_Y)
+
+
+def _around_light(ctx: Context, sign: float, side, stream: int) -> np.ndarray:
+    return _around(ctx, _light_vector(ctx), _per_percepts(ctx, "light_sum", _light_sum), sign, side, stream)
 
 
 @_impl("light_lean")
 def light_lean(ctx: Context) -> np.ndarray:
     """+1 or -1: the side toward which the light's field leans along the obstacle the proximity
     rays see (robots excluded), the side ``toward_light_around(0)`` follows when it meets the
-    obstacle there (the kernel's sign, ``kernels.around_light``); 0 where they see none."""
+    obstacle there (the kernel's sign, ``kernels.around``); 0 where they see none."""
     return kernels.light_lean(*_static_sums(ctx), _light_vector(ctx))
 
 
@@ -648,6 +654,18 @@ def toward_light_around(ctx: Context, side, stream: int = 0) -> np.ndarray:
 @_impl("away_from_light_around")
 def away_from_light_around(ctx: Context, side, stream: int = 0) -> np.ndarray:
     return _around_light(ctx, -1.0, side, stream)
+
+
+@_impl("go_to_around")
+def go_to_around(ctx: Context, x, y, side, stream: int = 0) -> np.ndarray:
+    """Toward the arena point (x, y) as ``go_to``, around the obstacles in the way: progress is
+    nearness to the point (minus the distance), so a robot leaves an obstacle's boundary 2 %
+    nearer the point than where it met it."""
+    points = np.stack(np.broadcast_arrays(np.asarray(x, np.float64), np.asarray(y, np.float64)), axis=-1)
+    points = np.broadcast_to(points, (ctx.n, 2))
+    offset = points - ctx.percepts.position
+    distance = np.hypot(offset[:, 0], offset[:, 1])
+    return _around(ctx, pose_targets(ctx, points), -distance, 1.0, side, stream)
 
 
 @_impl("wander")

@@ -14,7 +14,7 @@
 * :func:`light_kernel`, :func:`proximity_readings`: the light and proximity sensor models.
 * ``seg_*``: reductions over those receiver segments, for the primitives.
 * :func:`normalised`, :func:`diffuse`, :func:`near_messages`, :func:`static_proximity`,
-  :func:`around_light`: the per-robot arithmetic of motion primitives (``diffuse``, the Bug-style
+  :func:`around`: the per-robot arithmetic of motion primitives (``diffuse``, the Bug-style
   ``toward_light_around``), in the same floating-point operations as their numpy form: the
   transcendental functions and the ray sums (matrix products) stay in numpy, whose SIMD loops
   and BLAS may round differently from a scalar loop.
@@ -40,7 +40,7 @@ from runtime.sim.kernels.messages import (
     near_messages,
     pair_csr,
 )
-from runtime.sim.kernels.navigation import around_light, diffuse, light_lean, normalised
+from runtime.sim.kernels.navigation import around, diffuse, light_lean, normalised
 from runtime.sim.kernels.pairs import (
     OCCLUDABLE,
     RAB_BIT,
@@ -72,4 +72,4 @@ from runtime.sim.kernels.segments import (
 )
 from runtime.sim.kernels.threads import PARALLEL_MIN_PAIRS, PARALLEL_MIN_ROBOTS
 
-__all__ = ["CsrBuffers", "EdgeGrid", "N_RAYS", "OCCLUDABLE", "PARALLEL_MIN_PAIRS", "PARALLEL_MIN_ROBOTS", "RAB_BIT", "RAY_OFFSET", "RAY_SPACING", "SEES", "SEES_IJ", "SEES_JI", "TOUCH_BIT", "around_light", "buckets_for", "camera_from_messages", "classify_pairs", "diffuse", "group_by_key", "light_kernel", "light_lean", "message_bearings", "message_bearings_at", "near_messages", "neighbour_pairs", "normalised", "occlude_pairs", "pair_csr", "proximity_edges", "proximity_readings", "proximity_robots", "seg_any_bits", "seg_count", "seg_first", "seg_first_value", "seg_max", "seg_repel", "segments_clear", "static_proximity"]
+__all__ = ["CsrBuffers", "EdgeGrid", "N_RAYS", "OCCLUDABLE", "PARALLEL_MIN_PAIRS", "PARALLEL_MIN_ROBOTS", "RAB_BIT", "RAY_OFFSET", "RAY_SPACING", "SEES", "SEES_IJ", "SEES_JI", "TOUCH_BIT", "around", "buckets_for", "camera_from_messages", "classify_pairs", "diffuse", "group_by_key", "light_kernel", "light_lean", "message_bearings", "message_bearings_at", "near_messages", "neighbour_pairs", "normalised", "occlude_pairs", "pair_csr", "proximity_edges", "proximity_readings", "proximity_robots", "seg_any_bits", "seg_count", "seg_first", "seg_first_value", "seg_max", "seg_repel", "segments_clear", "static_proximity"]

@@ -1,5 +1,5 @@
 """The per-robot arithmetic of motion primitives (``diffuse``, the Bug-style
-``toward_light_around``), in the same floating-point operations as their numpy form: the
+``toward_light_around`` and ``go_to_around``), in the same floating-point operations as their numpy form: the
 transcendental functions and the ray sums (matrix products) stay in numpy, whose SIMD loops and
 BLAS may round differently from a scalar loop.
 """
@@ -45,7 +45,7 @@ def diffuse(acc, angle, straight_angle, delta):
 @numba.njit(cache=True, inline="always")
 def _lean(tx, ty, fx, fy):
     """+1 where the field ``f`` leans along an obstacle toward ``t`` (the obstacle on the
-    robot's left: side > 0 of ``around_light``), -1 the other way."""
+    robot's left: side > 0 of ``around``), -1 the other way."""
     return 1.0 if ty * fx - tx * fy >= 0.0 else -1.0
 
 
@@ -62,15 +62,17 @@ def light_lean(acc_x, acc_y, light_vector):
 
 
 @numba.njit(cache=True)
-def around_light(acc_x, acc_y, light_vector, light_sum, sign, side, fresh, update, following,
-                 hit, lost, lean, blocked_cos, margin, lost_ticks, turn_x, turn_y):
-    """The boundary-following rule of ``runtime.sim.primitives._around_light``, robot by robot.
-    ``acc_*``: the static proximity's ray sums; ``fresh``: not a new state; ``following``,
-    ``hit``, ``lost``, ``lean`` are the call site's state, moved on in place when ``update``
-    (``lean``: the side the field leans toward along the obstacle where it was met, +1 left, -1
-    right, followed where ``side`` is 0). ``turn_*``: the heading toward side ``s`` when the
-    boundary is lost, at index 0 for ``s < 0`` and 1 for ``s > 0``. Returns the (N, 2)
-    robot-frame vectors."""
+def around(acc_x, acc_y, field, progress, sign, side, fresh, update, following,
+           hit, lost, lean, blocked_cos, margin, lost_ticks, turn_x, turn_y):
+    """The boundary-following rule of the Bug-style primitives (``runtime.sim.primitives._around``),
+    robot by robot, along any field: ``field`` (N, 2), the robot-frame way to go, and
+    ``progress`` (N,), how far along it the robot is (the light's sum; minus the distance to a
+    point), both taken with ``sign`` (+1 along the field, -1 against it). ``acc_*``: the static
+    proximity's ray sums; ``fresh``: not a new state; ``following``, ``hit``, ``lost``, ``lean``
+    are the call site's state, moved on in place when ``update`` (``lean``: the side the field
+    leans toward along the obstacle where it was met, +1 left, -1 right, followed where
+    ``side`` is 0). ``turn_*``: the heading toward side ``s`` when the boundary is lost, at
+    index 0 for ``s < 0`` and 1 for ``s > 0``. Returns the (N, 2) robot-frame vectors."""
     n = acc_x.shape[0]
     out = np.empty((n, 2), dtype=np.float64)
     for i in range(n):
@@ -78,18 +80,18 @@ def around_light(acc_x, acc_y, light_vector, light_sum, sign, side, fresh, updat
         length = math.hypot(ax, ay)
         near = length > 0.0
         tx, ty = (ax / length, ay / length) if length > 1e-12 else (0.0, 0.0)
-        fx, fy = sign * light_vector[i, 0], sign * light_vector[i, 1]
+        fx, fy = sign * field[i, 0], sign * field[i, 1]
         blocked = near and tx * fx + ty * fy > blocked_cos
         if update:
-            progress = sign * light_sum[i]
+            ahead = sign * progress[i]
             f = following[i] and fresh[i]
             if not f and blocked:
-                hit[i] = progress
+                hit[i] = ahead
                 # the left-hand boundary direction (away from it turned left) along the field
                 lean[i] = _lean(tx, ty, fx, fy)
                 f = True
             lost[i] = lost[i] + 1 if f and not near else 0
-            better = progress > hit[i] + margin * abs(hit[i])
+            better = ahead > hit[i] + margin * abs(hit[i])
             if (better and not blocked) or lost[i] > lost_ticks:
                 f = False
             following[i] = f
