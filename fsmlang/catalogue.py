@@ -272,7 +272,9 @@ PRIMITIVES: dict[str, Primitive] = {
         _p("go_to_around", "motion", [("x", "length"), ("y", "length"), ("side", "number")], "vector",
            "Toward the arena point (x, y) as `go_to`, around obstacles: a robot that meets an "
            "obstacle on the way follows its boundary (the sides as `toward_light_around`) until "
-           "it is 2 % nearer the point than where it met it (a Bug algorithm).", per_site=True),
+           "it is 2 % nearer the point than where it met it (a Bug algorithm). One side kept may "
+           "be the long way round: an obstacle that touches the arena's wall is followed along "
+           "the wall; change side on a stall, as the paper's controllers do.", per_site=True),
         _p("forward", "motion", [], "vector", "Straight ahead (unit vector)."),
         _p("direction", "query", [("v", "motion")], "vector",
            "v scaled to unit length (zero stays zero): move direction(v) * 5cm/s goes along v at 5 cm/s."),
