@@ -147,67 +147,49 @@ POCKET = {
     "start": {"rect": [4.55, 2.6, 5.6, 3.8]},
 }
 
-HOMING = """
-behavior homing "go home from behind an obstacle"
+# Six robots in that corner with one motion to a terminal state: how many of them get there,
+# over four seeds. `{move}` is the motion; `{done}` the guard of getting there.
+BEHIND_THE_BOX = """
+behavior behind "from behind an obstacle"
 var side = 1
-state Home initial "up the light's field" {{
+state Go initial "the motion under test" {{
   led cyan
   move {move}
   on entry {{ side = if chance(0.5) then 1 else -1 }}
 }}
-state Home2 terminal "home" {{ led white move hold }}
-transition a "home": Home -> Home2 when on_nest
+state There terminal "got there" {{ led white move hold }}
+transition a "there": Go -> There when {done}
 """
+
+
+def _got_there(tmp_path, move: str, done: str, ticks: int) -> int:
+    from runtime.sim.simulate import simulate
+
+    path = tmp_path / "behind.fsm"
+    path.write_text(BEHIND_THE_BOX.format(move=move, done=done))
+    compiled = load(path)
+    assert compiled.ok, compiled.diagnostics
+    return sum(simulate(compiled.graph, arena_from_dict(POCKET), 6, seed, max_ticks=ticks).summary()
+               ["state_counts"]["There"] for seed in (1, 2, 3, 4))
 
 
 @pytest.mark.slow
 def test_robots_behind_an_obstacle_get_home_around_it_far_more_often_than_by_the_plain_field(tmp_path):
-    """Six robots behind the box, four seeds, 6,000 ticks. The Bug rule brings most of them home;
-    the plain field with sliding leaves most circling behind the box. (The Bug rule is not
-    perfect: with seed 2 three robots stay on the box's face near the foot of the light's
-    perpendicular, 1.5-1.9 m up with the light 2 m up, where the field's lean along the face
-    turns; the controllers switch side after a stall, this bare behaviour does not.)"""
-    from runtime.sim.simulate import simulate
-
-    def home(move):
-        path = tmp_path / "homing.fsm"
-        path.write_text(HOMING.format(move=move))
-        compiled = load(path)
-        assert compiled.ok, compiled.diagnostics
-        return sum(simulate(compiled.graph, arena_from_dict(POCKET), 6, seed, max_ticks=6000).summary()
-                   ["state_counts"]["Home2"] for seed in (1, 2, 3, 4))
-
-    bug, plain = home("toward_light_around(side) + 0.3 * diffuse"), home("toward_light + diffuse + 1.5 * slide(side)")
+    """6,000 ticks. The Bug rule brings most of them home; the plain field with sliding leaves
+    most circling behind the box. (The Bug rule is not perfect: with seed 2 three robots stay on
+    the box's face near the foot of the light's perpendicular, 1.5-1.9 m up with the light 2 m
+    up, where the field's lean along the face turns; the controllers switch side after a stall,
+    this bare behaviour does not.)"""
+    bug = _got_there(tmp_path, "toward_light_around(side) + 0.3 * diffuse", "on_nest", 6000)
+    plain = _got_there(tmp_path, "toward_light + diffuse + 1.5 * slide(side)", "on_nest", 6000)
     assert bug >= 20 and plain <= 14, (bug, plain)  # of 24
-
-
-GO_TO = """
-behavior reach "go to a point behind an obstacle"
-var side = 1
-state Go initial "toward the point" {{
-  led cyan
-  move {move}
-  on entry {{ side = if chance(0.5) then 1 else -1 }}
-}}
-state There terminal "at the point" {{ led white move hold }}
-transition a "there": Go -> There when abs(position.x - 2.5m) < 30cm and abs(position.y - 3m) < 30cm
-"""
 
 
 @pytest.mark.slow
 def test_robots_behind_an_obstacle_reach_a_point_around_it_far_more_often_than_by_the_straight_line(tmp_path):
-    """Six robots behind the box, the point on its other side (the straight line runs into the
-    box), four seeds, 4,000 ticks: `go_to_around` against `go_to` with sliding."""
-    from runtime.sim.simulate import simulate
-
-    def reach(move):
-        path = tmp_path / "reach.fsm"
-        path.write_text(GO_TO.format(move=move))
-        compiled = load(path)
-        assert compiled.ok, compiled.diagnostics
-        return sum(simulate(compiled.graph, arena_from_dict(POCKET), 6, seed, max_ticks=4000).summary()
-                   ["state_counts"]["There"] for seed in (1, 2, 3, 4))
-
-    bug = reach("go_to_around(2.5m, 3m, side) + 0.3 * diffuse")
-    straight = reach("go_to(2.5m, 3m) + diffuse + 1.5 * slide(side)")
+    """The point on the box's other side (the straight line runs into the box), 4,000 ticks:
+    `go_to_around` against `go_to` with sliding."""
+    at_point = "abs(position.x - 2.5m) < 30cm and abs(position.y - 3m) < 30cm"
+    bug = _got_there(tmp_path, "go_to_around(2.5m, 3m, side) + 0.3 * diffuse", at_point, 4000)
+    straight = _got_there(tmp_path, "go_to(2.5m, 3m) + diffuse + 1.5 * slide(side)", at_point, 4000)
     assert bug >= 20 and straight <= 14, (bug, straight)  # of 24
