@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 # isort: off
 import fsmlang  # noqa: E402  (before numpy: the pinned loops, docs/install.md)
 from runtime.sim import simulate as sim  # noqa: E402
+from runtime.cli.bench import scaled_arena  # noqa: E402
 from runtime.sim.arena import DEFAULT_ARENA, load_arena  # noqa: E402
 from runtime.sim.interpreter import Program, Run  # noqa: E402
 # isort: on
@@ -157,7 +158,9 @@ def report(result, clock: _Clock, step_seconds: float, top: int) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("behavior")
-    p.add_argument("--arena", default=DEFAULT_ARENA)
+    p.add_argument("--arena", default=DEFAULT_ARENA,
+                   help="an arena name or .toml file; `bench`: the bench's open arena, scaled to the "
+                        "paper's density for --robots")
     p.add_argument("--robots", type=int, default=100)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--ticks", type=int, default=1000, help="at most this many ticks (the run may end sooner)")
@@ -165,10 +168,11 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     try:
         graph = fsmlang.load(args.behavior)
-        arena = load_arena(args.arena)
-    except fsmlang.FsmlangError as err:
+        arena = scaled_arena(args.robots) if args.arena == "bench" else load_arena(args.arena)
+        measured = profile(graph, arena, args.robots, args.seed, args.ticks)
+    except fsmlang.FsmlangError as err:  # a swarm too large for the arena's start area, say
         sys.exit(f"error: {err}")
-    print(report(*profile(graph, arena, args.robots, args.seed, args.ticks), args.top))
+    print(report(*measured, args.top))
     return 0
 
 
