@@ -212,7 +212,7 @@ def test_a_run_declares_metrics_stops_on_them_and_traces_them(tmp_path):
 def test_no_declarations_no_new_keys():
     run = runtime.simulate(TINY, "open1", robots=3, seed=1, max_ticks=5, trace=True)
     assert "metrics" not in run.summary and "items" not in run.summary
-    assert "formed" in run.summary
+    assert "formed" not in run.summary  # no `path` state: no path to report, even with a goal
     tr = run.trace
     assert tr.metrics is None and tr.item_position is None and tr.extra == {}
     assert not {"metrics", "items", "extra"} & set(tr.meta)

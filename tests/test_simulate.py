@@ -73,6 +73,23 @@ def test_json_summary_has_the_documented_keys(capsys):
     assert summary["active_robot_seconds"] == pytest.approx(10 * 30 * 0.1)
 
 
+def test_a_behaviour_without_path_states_reports_no_path(capsys, tmp_path):
+    """A flocking or gradient controller in an arena with a goal forms no path: its summary
+    says nothing of one (no `formed: no`, no engaged robots), as in an arena without a goal."""
+    path = tmp_path / "walk.fsm"
+    path.write_text('behavior walk "walks"\nstate Walking initial "walks" {\n  led green\n  move diffuse\n}\n'
+                    "stop never\n")
+    assert main(["simulate", str(path), "--robots", "5", "--max-ticks", "20", "--quiet"]) == 0
+    table = capsys.readouterr().out
+    assert "final states" in table and "formed" not in table and "engaged" not in table
+    assert main(["simulate", str(path), "--robots", "5", "--max-ticks", "20", "--quiet", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert "formed" not in summary and "path" not in summary and summary["engaged_robots"] == 0
+    assert main(["simulate", BEHAVIOR, "--robots", "5", "--max-ticks", "20", "--quiet"]) == 0
+    table = capsys.readouterr().out
+    assert "formed" in table and "engaged robots" in table  # the paper's: path states and a goal
+
+
 @pytest.mark.parametrize("argv, words", [
     (["--set", "subgoal_gap=60"], "is a length"),
     (["--set", "nope=1"], "no parameter"),

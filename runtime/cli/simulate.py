@@ -138,13 +138,14 @@ def simulate(args) -> int:
 def summary_table(s: dict) -> str:
     rows = [("behavior", s["behavior"]), ("arena", s["arena"]), ("robots", s["robots"]), ("seed", s["seed"]),
             ("ticks", s["ticks"])]
-    if "formed" in s:  # an arena with a goal
+    if "formed" in s:  # a goal to reach, and `path` states to reach it
         rows += [("formed", "yes" if s["formed"] else "no"),
                  ("formation tick", s["formation_tick"] if s["formed"] else "-"),
                  ("path length", f"{s['path_length_m']:.3f} m" if s["formed"] else "-")]
+    rows.append(("active robot-seconds", f"{s['active_robot_seconds']:.1f}"))
+    if "formed" in s or s["engaged_robots"]:  # robots ever in a `path` state
+        rows.append(("engaged robots", s["engaged_robots"]))
     rows += [
-        ("active robot-seconds", f"{s['active_robot_seconds']:.1f}"),
-        ("engaged robots", s["engaged_robots"]),
         ("final states", ", ".join(f"{k} {v}" for k, v in s["state_counts"].items() if v)),
         ("transitions fired", ", ".join(f"{k}:{v}" for k, v in s["transition_counts"].items() if v) or "none"),
     ]

@@ -45,7 +45,8 @@ class Result:
     params: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
     observer: Observer | None = None  # items, declared metrics (runtime.sim.observer)
-    path_metrics: bool = True  # False in an arena without a goal: the path keys are left out
+    path_metrics: bool = True  # False in an arena without a goal, or for a behaviour without
+    # `path` states: the path keys are left out
 
     def summary(self) -> dict:
         out = self._summary()
@@ -83,7 +84,8 @@ class Result:
 
 PATH_KEYS = ("formed", "formation_tick", "path_length_m", "formation_path_length_m", "settled_tick",
              "path_intact", "path")
-"""The summary's keys about the path (nest to goal), absent when the arena has no goal."""
+"""The summary's keys about the path (nest to goal), absent when the arena has no goal or the
+behaviour no `path` state."""
 
 
 def failure_schedule(n: int, fraction: float, start: int, end: int, seed: int) -> dict[int, np.ndarray]:
@@ -157,7 +159,9 @@ def simulate(graph: m.StateGraph, arena: Arena, robots: int, seed: int, max_tick
                   metrics=metrics, state_names=program.state_names, labels=program.labels,
                   final_states=run.state.astype(np.int64), transition_counts=run.transition_counts,
                   first_fired=run.first_fired, wall_seconds=wallclock.perf_counter() - started, params=program.params, timings=timings,
-                  observer=observer, path_metrics=arena.goal is not None)
+                  observer=observer,
+                  # a path to report needs a goal to reach and states that make it
+                  path_metrics=arena.goal is not None and any(st.path for st in graph.states))
 
 
 def trace_meta(result: Result, graph: m.StateGraph, arena: Arena, config: WorldConfig) -> dict:
