@@ -54,6 +54,9 @@ BAD = {
     "too_few_points": ("obstacle[0].polygon", "at least 3"),
     "degenerate_polygon": ("obstacle[0].polygon", "at least 3 distinct"),
     "obstacle_outside": ("obstacle[0].rect", "outside"),
+    "obstacle_circle_outside": ("obstacle[0].circle", "outside"),
+    "obstacle_circle_radius": ("obstacle[1].circle", "radius must be positive"),
+    "obstacle_circle_and_rect": ("obstacle[0]", "exactly one"),
     "obstacle_far_outside": ("obstacle[1].rect[1]", "far outside any arena"),
     "nest_outside": ("nest.rect", "outside"),
     "start_outside": ("start.polygon", "outside"),
@@ -175,6 +178,27 @@ polygon = [[4, 0], [4, 3], [3.8, 3], [3.8, 0]]     # clockwise, integers: fine
     assert shapely.Polygon(a.obstacles[0]).exterior.is_ccw
     assert a.light_position == pytest.approx(a.nest_centroid)
     assert a.light_intensity == 3.0
+
+
+def test_a_cylinder_is_an_obstacle_to_the_physics_the_sensors_and_the_paths():
+    """`circle = [x, y, r]`: ARGoS's cylinder, a 64-gon to everything that reads obstacles."""
+    from runtime.sim.config import WorldConfig
+    from runtime.sim.paths import geodesic_path
+    from runtime.sim.sensors import Sensing
+
+    a = parse_arena(SMALL + "\n[[obstacle]]\ncircle = [4.0, 2.0, 0.5]\n", "posts.toml")
+    (post,) = a.obstacle_polygons
+    assert post.area == pytest.approx(np.pi * 0.25, rel=0.01) and post.exterior.is_ccw
+    assert post.centroid.x == pytest.approx(4.0) and post.centroid.y == pytest.approx(2.0)
+    # the geodesic from the nest to the goal (6, 2) goes round it: longer than the straight line
+    assert geodesic_path(a).length > 5.0 + 0.02
+    # a robot 10 cm from its surface, facing it, sees it with its proximity rays; one facing
+    # away as well (24 rays all round), and one 1 m off sees nothing
+    sensing = Sensing(a, WorldConfig(), seed=1)
+    pos = np.array([[4.0 - 0.5 - 0.085 - 0.03, 2.0], [4.0 + 0.5 + 0.085 + 0.03, 2.0], [4.0, 3.6]])
+    p = sensing.sense(pos, np.array([0.0, 0.0, 0.0]), np.ones(3, bool), np.zeros(3, np.int16),
+                      np.zeros((3, WorldConfig().rab_bytes), np.uint8), tick=0)
+    assert p.proximity[0].max() > 0 and p.proximity[1].max() > 0 and p.proximity[2].max() == 0
 
 
 # --------------------------------------------------------------------------- geometry helpers
@@ -316,7 +340,7 @@ def test_format_reference_in_docstring_is_a_valid_arena():
 
     block = ra.__doc__.split("::\n\n", 1)[1].split("\nPolygons are")[0]
     a = parse_arena("\n".join(line[4:] for line in block.splitlines()), "<docstring>")
-    assert a.name == "obstacle1" and len(a.obstacles) == 2
+    assert a.name == "obstacle1" and len(a.obstacles) == 3
 
 
 # --------------------------------------------------------------------------- beyond the paper

@@ -27,10 +27,12 @@ Arena file reference (``arenas/<name>.toml``)::
     [start]                             # optional: where robots are placed; default: the nest,
     rect = [0.3, 0.6, 2.1, 3.4]         #   or the whole floor without one; rect or polygon
 
-    [[obstacle]]                        # zero or more; each one rect or polygon
+    [[obstacle]]                        # zero or more; each one rect, polygon or circle
     rect = [3.6, 0.8, 4.4, 4.0]
     [[obstacle]]
     polygon = [[5, 0], [6, 0], [6, 2], [5.5, 2], [5.5, 0.5], [5, 0.5]]   # an L
+    [[obstacle]]
+    circle = [7.0, 3.0, 0.25]           # a cylinder: [x, y, radius] (a 64-gon to every sensor)
 
     [[floor]]                           # zero or more floor patches, drawn in order (later on
     circle = [2.0, 2.0, 0.5]            #   top, the nest under them all): rect, polygon or
@@ -200,6 +202,19 @@ class RegionSpec(_Spec):
         return self
 
 
+class ObstacleSpec(_Spec):
+    """An ``[[obstacle]]``: a box, a polygon, or a cylinder (``circle``, as ARGoS's)."""
+
+    rect: tuple[Coordinate, Coordinate, Coordinate, Coordinate] | None = None
+    polygon: Annotated[list[XY], Field(min_length=3, max_length=MAX_VERTICES)] | None = None
+    circle: tuple[Coordinate, Coordinate, Coordinate] | None = None
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> ObstacleSpec:
+        _one_shape(self)
+        return self
+
+
 class NestSpec(RegionSpec):
     grey: Grey = NEST_GREY
 
@@ -276,7 +291,7 @@ class ArenaSpec(_Spec):
     light: Annotated[list[LightSpec], Field(max_length=MAX_LIGHTS)] | None = None
     goal: XY | None = None
     start: RegionSpec | None = None
-    obstacle: Annotated[list[RegionSpec], Field(max_length=MAX_OBSTACLES)] = []
+    obstacle: Annotated[list[ObstacleSpec], Field(max_length=MAX_OBSTACLES)] = []
     floor: Annotated[list[PatchSpec], Field(max_length=MAX_PATCHES)] = []
     items: Annotated[list[ItemSpec], Field(max_length=MAX_ITEM_KINDS)] = []
 
@@ -286,7 +301,7 @@ class ArenaSpec(_Spec):
         return [v] if isinstance(v, dict) else v  # `[light]` is a list of one `[[light]]`
 
 
-_TABLES = {"nest": NestSpec, "start": RegionSpec, "obstacle": RegionSpec, "light": LightSpec,
+_TABLES = {"nest": NestSpec, "start": RegionSpec, "obstacle": ObstacleSpec, "light": LightSpec,
            "floor": PatchSpec, "items": ItemSpec}
 
 
@@ -882,10 +897,13 @@ def _build(spec: ArenaSpec, path: str | None, light_table: bool = True) -> Arena
 
     obstacles: list[Polygon] = []
     for i, o in enumerate(spec.obstacle):
-        poly, f = _region(o, f"obstacle[{i}]", path)
-        if _outside(poly, abox):
-            raise ArenaError(path, f, f"obstacle extends outside {dims}",
-                             "outer walls are implicit; obstacles must lie inside")
+        if o.circle is not None:  # a CIRCLE_SEGMENTS-gon, in the physics, the sensors and A* alike
+            _, poly, f = _shape(o, f"obstacle[{i}]", path, dims, w, h)
+        else:
+            poly, f = _region(o, f"obstacle[{i}]", path)
+            if _outside(poly, abox):
+                raise ArenaError(path, f, f"obstacle extends outside {dims}",
+                                 "outer walls are implicit; obstacles must lie inside")
         obstacles.append(poly)
 
     if not whole_floor:
