@@ -12,6 +12,8 @@ A primitive is written ``name`` when it takes no argument (``time_in_state``, ``
   the sender's value of that field;
 * ``per_message`` — a quantity computed for each received message, like a predicate: a field's
   name (the sender's value), ``sender.range``, ``sender.bearing``, arithmetic over them;
+* ``like_of`` — a value of the robot's of the type of the call's ``of`` argument (``default``:
+  what a query over the received messages gives when it picks none);
 * ``quantity`` — any quantity; all ``quantity`` arguments of one call share one dimension, which
   is also the result's (``min``, ``max``, ``abs``, ``clamp``) unless ``result`` names a unit rule
   (``sqrt``: half the dimension; ``pow``: the dimension times the constant exponent);
@@ -110,6 +112,7 @@ def _pow(x, n):
 WITHIN = ("within", "length", True)
 RAB_WITHIN = ("within", "length", True)
 WHERE = ("where", "pred", True)
+DEFAULT = ("default", "like_of", True)
 
 PRIMITIVES: dict[str, Primitive] = {
     p.name: p
@@ -204,16 +207,19 @@ PRIMITIVES: dict[str, Primitive] = {
            "Some message received this tick is picked (satisfies `where`, within `within`)."),
         _p("received.count", "query", [WHERE, RAB_WITHIN], "number",
            "How many messages received this tick are picked."),
-        _p("received.value", "query", [("of", "per_message"), WHERE, RAB_WITHIN], "per_message",
-           "`of` (e.g. a field: the sender's value) in the nearest picked sender's message (0 if none)."),
-        _p("received.max", "query", [("of", "per_message"), WHERE, RAB_WITHIN], "per_message",
-           "The largest `of` among the picked messages (0 if none)."),
-        _p("received.min", "query", [("of", "per_message"), WHERE, RAB_WITHIN], "per_message",
-           "The smallest `of` among the picked messages (0 if none)."),
+        _p("received.value", "query", [("of", "per_message"), WHERE, RAB_WITHIN, DEFAULT], "per_message",
+           "`of` (e.g. a field: the sender's value) in the nearest picked sender's message "
+           "(`default` if none, 0 if not given)."),
+        _p("received.max", "query", [("of", "per_message"), WHERE, RAB_WITHIN, DEFAULT], "per_message",
+           "The largest `of` among the picked messages (`default` if none, 0 if not given)."),
+        _p("received.min", "query", [("of", "per_message"), WHERE, RAB_WITHIN, DEFAULT], "per_message",
+           "The smallest `of` among the picked messages (`default` if none, 0 if not given): a "
+           "hop count, `received.min(hops, within: 50cm, default: 255) + 1`, needs the default."),
         _p("received.sum", "query", [("of", "per_message"), WHERE, RAB_WITHIN], "per_message",
            "The sum of `of` over the picked messages (0 if none): received.sum(1m / sender.range) ..."),
-        _p("received.mean", "query", [("of", "per_message"), WHERE, RAB_WITHIN], "per_message",
-           "The mean of `of` over the picked messages (0 if none): received.mean(sender.range) ..."),
+        _p("received.mean", "query", [("of", "per_message"), WHERE, RAB_WITHIN, DEFAULT], "per_message",
+           "The mean of `of` over the picked messages (`default` if none, 0 if not given): "
+           "received.mean(sender.range) ..."),
         _p("received.distance", "query", [WHERE, RAB_WITHIN], "length",
            "Range to the nearest picked sender; infinite if none."),
         # --- motion: each gives a vector in the robot's frame; `move` takes a weighted sum --------

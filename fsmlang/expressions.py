@@ -580,6 +580,15 @@ class Expressions:
                                "or arithmetic over them")
                     failed = True
                 per_message = typed.type
+            elif spec.type == "like_of":  # a robot's value, what the query gives when none is picked
+                typed = self.robot_expr(arg.value) if message else self.expr(arg.value, const)
+                expected = per_message or t.NUMBER
+                if not expected.accepts(typed.type):
+                    hint = f"the type of `of` ({expected}), e.g. {_UNIT_EXAMPLES[expected.name]}" \
+                        if typed.type == t.NUMBER and expected.name in _UNIT_EXAMPLES else f"the type of `of` ({expected})"
+                    self.error("E403", f"`{spec.name}` of `{name}` must be {expected}, like `of`, not {typed.type}",
+                               arg.value.span, hint)
+                    failed = True
             else:
                 typed = (self.robot_expr(arg.value, spec.type) if message
                          else self.colour_expr(arg.value) if spec.type == "target"

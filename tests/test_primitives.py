@@ -63,7 +63,7 @@ def test_every_primitive_runs_on_empty_percepts():
     values = {"target": bit(RED), "a": 1.0, "b": 2.0, "x": 1.5, "p": 0.5, "low": 0.0, "high": 1.0,
               "where": np.zeros(0, bool), "of": np.zeros(0), "distance": 0.5, "n": 2.0,
               "spread": 0.1, "within": 0.5, "side": 1.0, "y": 0.5, "v": np.ones((3, 2)),
-              "sensor": 2, "kind": "food"}
+              "sensor": 2, "kind": "food", "default": 7.0}
     for name, prim in PRIMITIVES.items():
         args = {a.name: values[a.name] for a in prim.args}
         if name == "align":
@@ -290,6 +290,66 @@ def test_received_queries():
     assert list(call("received.max", ctx, of=field0, where=field0 < 5)) == [3.0, 0.0, 0.0]
     assert list(call("received.distance", ctx, where=flag2)) == [2.0, 1.0, np.inf]
     assert list(call("received.distance", ctx, where=np.ones(3, bool))) == [1.0, 1.0, np.inf]
+
+
+def test_received_value_min_max_mean_give_the_default_where_no_message_is_picked():
+    ctx, p = message_ctx()
+    field0 = p.msg_data[:, 0].astype(float)
+    own = np.array([10.0, 20.0, 30.0])  # each robot's default: its own value
+    for name in ("received.value", "received.min", "received.max", "received.mean"):
+        # robot 2 hears nobody; with `where` robots 1 and 2 pick nothing
+        assert call(name, ctx, of=field0, default=own)[2] == 30.0, name
+        picked = call(name, ctx, of=field0, where=field0 < 5, default=own)
+        assert list(picked[1:]) == [20.0, 30.0], name
+        assert picked[0] == 3.0, name  # robot 0 hears field 3 (and 7): the default does not apply
+        assert call(name, ctx, of=field0, default=-1.0)[2] == -1.0, name  # one value for all
+        assert call(name, ctx, of=field0)[2] == 0.0, name  # without it: 0, as before
+    assert list(call("received.min", ctx, of=field0, default=own)) == [3.0, 9.0, 30.0]
+    assert list(call("received.max", ctx, of=field0, default=own)) == [7.0, 9.0, 30.0]
+
+
+def test_a_hop_count_gradient_from_one_robot_settles_to_the_hops_of_the_message_graph(tmp_path):
+    """The Kilobot gradient, written with the language alone: robot 0 says 0, every other robot
+    one more than the least it hears within 50 cm (`default`: far, where it hears nobody).
+    Standing still, the swarm settles to each robot's hops from robot 0 over the links of 50 cm;
+    robots cut off from it count up from the first tick's messages (every field starts at 0), one
+    hop a tick, to `far` (a distance-vector gradient's counting to infinity, bounded)."""
+    from collections import deque
+
+    import runtime
+    from fsmlang.builder import load
+    from runtime.sim.arena import arena_from_dict
+
+    path = tmp_path / "gradient.fsm"
+    path.write_text("""behavior gradient "hop count from robot 0"
+param far = 250
+var g = 250 "hops from robot 0"
+message Data[1] { hops: u8 @ 0 "the sender's hop count" }
+every tick {
+  g = if id == 0 then 0 else min(far, received.min(hops, within: 50cm, default: far) + 1)
+  hops = g
+}
+state Still initial "stands" { led red move hold }
+stop never
+record g
+""")
+    compiled = load(path)
+    assert compiled.ok, compiled.diagnostics
+    arena = arena_from_dict({"name": "floor", "size": [4.0, 4.0], "start": {"rect": [0.2, 0.2, 3.8, 3.8]}})
+    run = runtime.simulate(compiled.graph, arena, robots=40, seed=3, max_ticks=300, trace=True)
+    pos = run.trace.position[-1].astype(np.float64)
+    near = np.hypot(*(pos[:, None, :] - pos[None, :, :]).transpose(2, 0, 1)) <= 0.5
+    hops = np.full(40, 250)
+    hops[0], todo = 0, deque([0])
+    while todo:
+        i = todo.popleft()
+        for j in np.flatnonzero(near[i]):
+            if hops[j] == 250 and j != i:
+                hops[j] = hops[i] + 1
+                todo.append(j)
+    got = run.trace.extra["g"][-1]
+    assert (hops > 1).any() and (hops == 250).any()  # a gradient several hops deep, and strays
+    assert got.tolist() == hops.tolist()
 
 
 def test_motions_toward_a_sender():

@@ -347,6 +347,8 @@ def typed(draw, type_: str, depth: int = 0, message: bool = False, variables: bo
             value = draw(typed("bool", depth + 1, True, variables))
         elif arg.type == "per_message":
             value = draw(typed(quantity if quantity in QUANTITIES else "number", depth + 1, True, variables))
+        elif arg.type == "like_of":  # the robot's own value, of the type of `of`
+            value = draw(typed(quantity if quantity in QUANTITIES else "number", depth + 1, False, variables))
         elif arg.type == "quantity":
             value = draw(typed(quantity, depth + 1, False, variables))
         elif arg.type == "motion":

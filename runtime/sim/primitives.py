@@ -481,23 +481,32 @@ def received_count(ctx: Context, where=None, within=None) -> np.ndarray:
     return kernels.seg_count(ctx.percepts.msg_start, _msg_mask(ctx, where, within)).astype(np.float64)
 
 
+def _or_default(ctx: Context, value: np.ndarray, mask: np.ndarray, default) -> np.ndarray:
+    """``value`` where a robot's query picked a message, ``default`` (its own) where none."""
+    if default is None:
+        return value
+    return np.where(kernels.seg_count(ctx.percepts.msg_start, mask) > 0, value, default)
+
+
 @_impl("received.value")
-def received_value(ctx: Context, of, where=None, within=None) -> np.ndarray:
+def received_value(ctx: Context, of, where=None, within=None, default=None) -> np.ndarray:
     k = kernels.seg_first(ctx.percepts.msg_start, _msg_mask(ctx, where, within))
     values = _msg_values(ctx, of)
     if not len(values):
-        return np.zeros(ctx.n)
-    return np.where(k >= 0, values[np.maximum(k, 0)], 0.0)
+        return _full(ctx, 0.0 if default is None else default)
+    return np.where(k >= 0, values[np.maximum(k, 0)], 0.0 if default is None else default)
 
 
 @_impl("received.max")
-def received_max(ctx: Context, of, where=None, within=None) -> np.ndarray:
-    return kernels.seg_max(ctx.percepts.msg_start, _msg_values(ctx, of), _msg_mask(ctx, where, within), 0.0)
+def received_max(ctx: Context, of, where=None, within=None, default=None) -> np.ndarray:
+    mask = _msg_mask(ctx, where, within)
+    return _or_default(ctx, kernels.seg_max(ctx.percepts.msg_start, _msg_values(ctx, of), mask, 0.0), mask, default)
 
 
 @_impl("received.min")
-def received_min(ctx: Context, of, where=None, within=None) -> np.ndarray:
-    return -kernels.seg_max(ctx.percepts.msg_start, -_msg_values(ctx, of), _msg_mask(ctx, where, within), -0.0)
+def received_min(ctx: Context, of, where=None, within=None, default=None) -> np.ndarray:
+    mask = _msg_mask(ctx, where, within)
+    return _or_default(ctx, -kernels.seg_max(ctx.percepts.msg_start, -_msg_values(ctx, of), mask, -0.0), mask, default)
 
 
 @_impl("received.sum")
@@ -506,12 +515,12 @@ def received_sum(ctx: Context, of, where=None, within=None) -> np.ndarray:
 
 
 @_impl("received.mean")
-def received_mean(ctx: Context, of, where=None, within=None) -> np.ndarray:
+def received_mean(ctx: Context, of, where=None, within=None, default=None) -> np.ndarray:
     p = ctx.percepts
     mask = _msg_mask(ctx, where, within)
     total = seg_sum(p.msg_start, _msg_values(ctx, of), mask)
     count = kernels.seg_count(p.msg_start, mask)
-    return np.where(count > 0, total / np.maximum(count, 1), 0.0)
+    return np.where(count > 0, total / np.maximum(count, 1), 0.0 if default is None else default)
 
 
 @_impl("received.distance")
