@@ -9,7 +9,9 @@ author did not write: only regular files (no devices, FIFOs or folders), at most
 :data:`MAX_BYTES` each (read no further), inside the behaviour's project — the folder of the
 entry file, or the nearest folder above it that holds a ``.git`` or a ``pyproject.toml`` —
 and at most :data:`MAX_INCLUDE_DEPTH` includes deep. An absolute path, or one that leaves the
-project (by ``..`` or a link), is E105, and nothing of that file is read or shown.
+project (by ``..`` or a link), is E105, and nothing of that file is read or shown. An include
+not read (refused, missing, or with a syntax error) ends the check there: the names it declares
+are unknown, and every use of them would be one more error.
 """
 
 from __future__ import annotations
