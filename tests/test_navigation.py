@@ -187,9 +187,9 @@ def test_robots_behind_an_obstacle_get_home_around_it_far_more_often_than_by_the
 
 @pytest.mark.slow
 def test_robots_behind_an_obstacle_reach_a_point_around_it_far_more_often_than_by_the_straight_line(tmp_path):
-    """The point on the box's other side (the straight line runs into the box), 4,000 ticks:
-    `go_to_around` against `go_to` with sliding."""
+    """The point on the box's other side (the straight line runs into the box), 2,500 ticks:
+    `go_to_around` against `go_to` with sliding (23 against 8 of 24 when written)."""
     at_point = "abs(position.x - 2.5m) < 30cm and abs(position.y - 3m) < 30cm"
-    bug = _got_there(tmp_path, "go_to_around(2.5m, 3m, side) + 0.3 * diffuse", at_point, 4000)
-    straight = _got_there(tmp_path, "go_to(2.5m, 3m) + diffuse + 1.5 * slide(side)", at_point, 4000)
+    bug = _got_there(tmp_path, "go_to_around(2.5m, 3m, side) + 0.3 * diffuse", at_point, 2500)
+    straight = _got_there(tmp_path, "go_to(2.5m, 3m) + diffuse + 1.5 * slide(side)", at_point, 2500)
     assert bug >= 20 and straight <= 14, (bug, straight)  # of 24
