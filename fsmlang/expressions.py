@@ -584,8 +584,9 @@ class Expressions:
                 typed = self.robot_expr(arg.value) if message else self.expr(arg.value, const)
                 expected = per_message or t.NUMBER
                 if not expected.accepts(typed.type):
-                    hint = f"the type of `of` ({expected}), e.g. {_UNIT_EXAMPLES[expected.name]}" \
-                        if typed.type == t.NUMBER and expected.name in _UNIT_EXAMPLES else f"the type of `of` ({expected})"
+                    hint = f"the type of `of` ({expected})"
+                    if typed.type == t.NUMBER and expected.name in _UNIT_EXAMPLES:
+                        hint += f", e.g. {_UNIT_EXAMPLES[expected.name]}"
                     self.error("E403", f"`{spec.name}` of `{name}` must be {expected}, like `of`, not {typed.type}",
                                arg.value.span, hint)
                     failed = True

@@ -202,12 +202,16 @@ class RegionSpec(_Spec):
         return self
 
 
-class ObstacleSpec(_Spec):
-    """An ``[[obstacle]]``: a box, a polygon, or a cylinder (``circle``, as ARGoS's)."""
+class _ShapeSpec(_Spec):
+    """The shapes a table may give: ``rect``, ``polygon`` or ``circle`` (see _one_shape)."""
 
     rect: tuple[Coordinate, Coordinate, Coordinate, Coordinate] | None = None
     polygon: Annotated[list[XY], Field(min_length=3, max_length=MAX_VERTICES)] | None = None
     circle: tuple[Coordinate, Coordinate, Coordinate] | None = None
+
+
+class ObstacleSpec(_ShapeSpec):
+    """An ``[[obstacle]]``: a box, a polygon, or a cylinder (``circle``, as ARGoS's)."""
 
     @model_validator(mode="after")
     def _exactly_one(self) -> ObstacleSpec:
@@ -231,12 +235,9 @@ def _one_shade(spec) -> None:
         raise ValueError("give `grey = 0..1` or `colour = \"name\"`, not both")
 
 
-class PatchSpec(_Spec):
+class PatchSpec(_ShapeSpec):
     """A ``[[floor]]`` patch."""
 
-    rect: tuple[Coordinate, Coordinate, Coordinate, Coordinate] | None = None
-    polygon: Annotated[list[XY], Field(min_length=3, max_length=MAX_VERTICES)] | None = None
-    circle: tuple[Coordinate, Coordinate, Coordinate] | None = None
     grey: Grey | None = None
     colour: StrictStr | None = None
 
@@ -254,16 +255,13 @@ class LightSpec(_Spec):
     intensity: Number = DEFAULT_LIGHT_INTENSITY
 
 
-class ItemSpec(_Spec):
+class ItemSpec(_ShapeSpec):
     """An ``[[items]]`` kind."""
 
     name: Annotated[StrictStr, Field(pattern=_NAME, max_length=64)]
     radius: Annotated[Number, Field(gt=0.0, le=MAX_SIDE)]
     count: Annotated[StrictInt, Field(ge=1, le=MAX_ITEMS)] | None = None
     positions: Annotated[list[XY], Field(min_length=1, max_length=MAX_ITEMS)] | None = None
-    rect: tuple[Coordinate, Coordinate, Coordinate, Coordinate] | None = None
-    polygon: Annotated[list[XY], Field(min_length=3, max_length=MAX_VERTICES)] | None = None
-    circle: tuple[Coordinate, Coordinate, Coordinate] | None = None
     on_delivery: Literal["respawn", "gone"] = "respawn"
     grey: Grey | None = None
     colour: StrictStr | None = None

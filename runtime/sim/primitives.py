@@ -670,8 +670,7 @@ def go_to_around(ctx: Context, x, y, side, stream: int = 0) -> np.ndarray:
     """Toward the arena point (x, y) as ``go_to``, around the obstacles in the way: progress is
     nearness to the point (minus the distance), so a robot leaves an obstacle's boundary 2 %
     nearer the point than where it met it."""
-    points = np.stack(np.broadcast_arrays(np.asarray(x, np.float64), np.asarray(y, np.float64)), axis=-1)
-    points = np.broadcast_to(points, (ctx.n, 2))
+    points = _arena_points(ctx, x, y)
     offset = points - ctx.percepts.position
     distance = np.hypot(offset[:, 0], offset[:, 1])
     return _around(ctx, pose_targets(ctx, points), -distance, 1.0, side, stream)
@@ -819,10 +818,15 @@ def midway_senders(ctx: Context, a, b) -> np.ndarray:
     return out
 
 
+def _arena_points(ctx: Context, x, y) -> np.ndarray:
+    """(N, 2): the arena points (x, y), one for all robots or one each."""
+    points = np.stack(np.broadcast_arrays(np.asarray(x, np.float64), np.asarray(y, np.float64)), axis=-1)
+    return np.broadcast_to(points, (ctx.n, 2))
+
+
 @_impl("go_to")
 def go_to(ctx: Context, x, y) -> np.ndarray:
-    points = np.stack(np.broadcast_arrays(np.asarray(x, np.float64), np.asarray(y, np.float64)), axis=-1)
-    return pose_targets(ctx, points)
+    return pose_targets(ctx, _arena_points(ctx, x, y))
 
 
 @_impl("forward")
